@@ -1,0 +1,1 @@
+"""The ``sonarsift`` command and the speed benchmarks."""

@@ -1,0 +1,1 @@
+"""Potential-field path planning on occupancy maps, with reference planners and metrics."""

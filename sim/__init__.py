@@ -1,0 +1,1 @@
+"""The MuJoCo world: office scenes, a Pioneer-like robot, its sonar ring and stereo cameras."""

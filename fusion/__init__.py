@@ -6,7 +6,57 @@ Equation numbers refer to the paper; ``shared/MODEL.md`` (mirrored in
 ``docs/fusion.md``) gives the corrected forms implemented here.
 """
 
+from .bayes import BayesGrid
+from .combine import bayes_fuse, belief, ds_combine, pignistic, plausibility, threshold
+from .ds import DSGrid
+from .io import (
+    Recording,
+    SavedMaps,
+    export_nav2,
+    import_nav2,
+    load_maps,
+    load_recording,
+    replay,
+    save_maps,
+    save_recording,
+)
+from .mapper import Mapper
+from .metrics import map_metrics
+from .sonar import BeamEvidence, SonarModel, sonar_evidence, sonar_evidence_dense
+from .stereo import StereoConfig, detect_landmarks, landmark_evidence, landmarks_from_frame
 from .types import CellEvidence, GridSpec, Landmarks, SonarScan, StereoFrame
 
-__all__ = ["CellEvidence", "GridSpec", "Landmarks", "SonarScan", "StereoFrame"]
-# Each module below adds its public names (one import line and an __all__ extension each).
+__all__ = [
+    "BayesGrid",
+    "BeamEvidence",
+    "CellEvidence",
+    "DSGrid",
+    "GridSpec",
+    "Landmarks",
+    "Mapper",
+    "Recording",
+    "SavedMaps",
+    "SonarModel",
+    "SonarScan",
+    "StereoConfig",
+    "StereoFrame",
+    "bayes_fuse",
+    "belief",
+    "detect_landmarks",
+    "ds_combine",
+    "export_nav2",
+    "import_nav2",
+    "landmark_evidence",
+    "landmarks_from_frame",
+    "load_maps",
+    "load_recording",
+    "map_metrics",
+    "pignistic",
+    "plausibility",
+    "replay",
+    "save_maps",
+    "save_recording",
+    "sonar_evidence",
+    "sonar_evidence_dense",
+    "threshold",
+]

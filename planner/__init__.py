@@ -1,1 +1,31 @@
-"""Potential-field path planning on occupancy maps, with reference planners and metrics."""
+"""Potential-field path planning on occupancy maps, with reference planners and metrics.
+
+Pure numpy/scipy: imports ``fusion`` for :class:`fusion.GridSpec` only, never
+``mujoco`` or ``sim``. Equations (13)–(16) refer to the paper, in the
+corrected forms of ``shared/MODEL.md`` (see ``docs/planner.md``).
+"""
+
+from .coverage import coverage_waypoints
+from .descent import PlannerConfig, PlanResult, PlanStatus, plan
+from .field import FieldConfig, PotentialField
+from .follower import FollowerConfig, PathFollower
+from .grid import astar, astar_length, navigation_function, path_length
+from .metrics import clearance, path_metrics
+
+__all__ = [
+    "FieldConfig",
+    "FollowerConfig",
+    "PathFollower",
+    "PlanResult",
+    "PlanStatus",
+    "PlannerConfig",
+    "PotentialField",
+    "astar",
+    "astar_length",
+    "clearance",
+    "coverage_waypoints",
+    "navigation_function",
+    "path_length",
+    "path_metrics",
+    "plan",
+]

@@ -1,0 +1,121 @@
+"""Speed of the simulated world: real-time factor with the sonar at 10 Hz, ms per stereo pair.
+
+Run ``python benchmarks/bench_world.py`` (``--quick`` for a short run). Targets
+(issue 2 §5): real-time factor >= 200 driving with the sonar ring read at 10 Hz
+and no rendering (reference: raw ``mj_step`` rate of the same model, as a real-time
+factor); <= 16 ms per 320x240 stereo pair with EGL on CPU (reference: one camera
+rendered by the same renderer).
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+import sim
+from sim import make_world
+
+
+def _median_time(fn, repeats: int) -> float:
+    fn()  # warm-up: first render compiles shaders and uploads textures
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Measure the world's speed; one dict per number (see CONTRACTS.md)."""
+    repeats = 3 if quick else 7
+    sim_seconds = 2.0 if quick else 10.0
+    results = []
+    with make_world("office", seed=0) as world:
+        m, d = world.model, world.data
+        rng = np.random.default_rng(0)
+        commands = rng.uniform(-1, 1, (int(sim_seconds * 10), 2)) * (0.4, 0.8)
+
+        def drive():
+            world.reset()
+            for v, w in commands:  # 10 Hz control, one sonar scan each
+                world.step(v, w, 0.1)
+                world.sonar()
+
+        def raw():
+            mujoco.mj_step(m, d, int(sim_seconds / m.opt.timestep))
+
+        t_drive = _median_time(drive, repeats)
+        world.reset()
+        t_raw = _median_time(raw, repeats)
+        rtf, rtf_raw = sim_seconds / t_drive, sim_seconds / t_raw
+        results.append(
+            dict(
+                what="real-time factor, driving + sonar at 10 Hz (office)",
+                value=rtf,
+                unit="sim s / wall s",
+                reference=rtf_raw,
+                ratio=rtf / rtf_raw,
+                target=">= 200",
+            )
+        )
+        t_scan = _median_time(lambda: [world.sonar() for _ in range(20)], repeats) / 20
+        results.append(
+            dict(
+                what=f"one sonar scan ({len(world._ray_local) * 16} rays)",
+                value=t_scan * 1e3,
+                unit="ms",
+                reference=None,
+                ratio=None,
+                target="(info)",
+            )
+        )
+        world.reset()
+        world.step(0.0, 0.5, 1.0)
+        try:
+            world.stereo()
+        except sim.GLUnavailableError as exc:
+            print(f"stereo skipped: {exc}", file=sys.stderr)
+            return results
+        frames = 10 if quick else 30
+        t_pair = _median_time(lambda: [world.stereo() for _ in range(frames)], repeats) / frames
+        renderer, cam, opt = world._renderer, world._cams[0], world._scene_option
+
+        def single():
+            for _ in range(frames):
+                renderer.update_scene(d, camera=cam, scene_option=opt)
+                renderer.render()
+
+        t_single = _median_time(single, repeats) / frames
+        results.append(
+            dict(
+                what="stereo pair 320x240 (office)",
+                value=t_pair * 1e3,
+                unit="ms",
+                reference=t_single * 1e3,
+                ratio=t_pair / t_single,
+                target="<= 16 ms",
+            )
+        )
+    return results
+
+
+def _table(rows: list[dict]) -> str:
+    head = f"{'what':<52} {'value':>10} {'unit':<16} {'reference':>10} {'ratio':>7}  target"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        ref = "" if r["reference"] is None else f"{r['reference']:.4g}"
+        ratio = "" if r["ratio"] is None else f"{r['ratio']:.3g}"
+        lines.append(
+            f"{r['what']:<52} {r['value']:>10.4g} {r['unit']:<16} {ref:>10} {ratio:>7}  "
+            f"{r['target']}"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(_table(run(quick="--quick" in sys.argv)))

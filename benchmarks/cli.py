@@ -1,0 +1,215 @@
+"""The ``sonarsift`` command: reproduce, bench, perf, record, map.
+
+Every subcommand imports its heavy dependencies lazily, so ``--help`` is
+instant and ``sonarsift map`` never imports MuJoCo. Bad input ends with one
+line ``sonarsift: error: ...`` on stderr and a non-zero exit (2 for usage
+errors, 1 for errors found while running), never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+__all__ = ["build_parser", "main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line: ``sonarsift: error: ...``."""
+
+    def error(self, message: str):  # type: ignore[override]
+        sub = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        where = f" {sub}" if sub else ""
+        self.exit(2, f"sonarsift: error:{where} {message} (see sonarsift{where} --help)\n")
+
+
+def _floats(n: int, what: str):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            vals = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            vals = ()
+        if len(vals) != n or not all(v == v and abs(v) != float("inf") for v in vals):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return vals
+
+    return parse
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+
+
+def _presets() -> list[str]:
+    # Kept in sync with benchmarks.survey.PRESETS without importing numpy for --help.
+    return ["fast", "full", "tiny"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser of ``sonarsift`` and its subcommands."""
+    p = _Parser(prog="sonarsift",
+                description="Sonar + SIFT-stereo occupancy mapping: Bayes vs Dempster-Shafer "
+                            "fusion and potential-field planning, evaluated in MuJoCo.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    r = sub.add_parser("reproduce", help="the paper's experiment and figures (Figs. 5-9)",
+                       description="Survey a scene, build the Bayes and Dempster-Shafer maps from "
+                                   "sonar and SIFT stereo, plan potential-field paths on them, "
+                                   "drive them in MuJoCo, and write figures, metrics.json, "
+                                   "report.md, nav2 maps and saved maps into --out.")
+    r.add_argument("--scene", default="office",
+                   help="built-in scene (office, random) or a path to an MJCF file "
+                        "(default: office)")
+    r.add_argument("--start", type=_floats(3, "X,Y,THETA"), metavar="X,Y,THETA",
+                   help="start pose in metres and radians (default: the scene's)")
+    r.add_argument("--goal", type=_floats(2, "X,Y"), metavar="X,Y",
+                   help="goal in metres (default: the scene's, else a far reachable cell)")
+    r.add_argument("--seed", type=_int, default=0, help="seed of noise, goal and planner "
+                                                        "(default: 0)")
+    r.add_argument("--preset", choices=_presets(), default="fast",
+                   help="fast: 0.1 m grid, small images (about a minute); full: 0.05 m, "
+                        "320x240 (default: fast)")
+    r.add_argument("--out", default="sonarsift-out", help="output folder (default: sonarsift-out)")
+    r.set_defaults(func=_cmd_reproduce)
+
+    b = sub.add_parser("bench", help="sweep Bayes vs DS over generated offices and seeds",
+                       description="For each generated office (scene 'random', layout seed = "
+                                   "scene index) and seed, one survey feeds every variant "
+                                   "{bayes, ds} x {sonar, sift, fused}; each is scored against "
+                                   "the ground truth and its planned path driven in MuJoCo. "
+                                   "Resumable: rerun with the same --out to continue.")
+    b.add_argument("--scenes", type=_positive_int, default=4, help="number of offices (default 4)")
+    b.add_argument("--seeds", type=_positive_int, default=2, help="seeds per office (default 2)")
+    b.add_argument("--workers", type=_positive_int, default=1, help="parallel workers (default 1)")
+    b.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="local process pool or Ray (optional extra) (default: local)")
+    b.add_argument("--address", default=None,
+                   help="Ray cluster address (default: start a local Ray for the run)")
+    b.add_argument("--preset", choices=_presets(), default="fast", help="(default: fast)")
+    b.add_argument("--out", default="sonarsift-bench", help="results folder "
+                                                            "(default: sonarsift-bench)")
+    b.set_defaults(func=_cmd_bench)
+
+    f = sub.add_parser("perf", help="run the speed benchmarks and print one table",
+                       description="Run benchmarks/bench_*.py (world, fusion, stereo, planner, "
+                                   "env) and print one table: what, figure, reference, ratio, "
+                                   "target.")
+    f.add_argument("--quick", action="store_true", help="fewer repeats")
+    f.add_argument("--only", nargs="+", metavar="PART",
+                   help="parts to run: world fusion stereo planner env")
+    f.set_defaults(func=_cmd_perf)
+
+    rec = sub.add_parser("record", help="record a survey drive to an .npz",
+                         description="Drive the survey route in MuJoCo and save the timestamped "
+                                     "sonar scans, stereo landmarks (and with --images the "
+                                     "images), poses and settings (fusion.save_recording).")
+    rec.add_argument("--scene", default="office", help="built-in scene or MJCF path")
+    rec.add_argument("--start", type=_floats(3, "X,Y,THETA"), metavar="X,Y,THETA")
+    rec.add_argument("--seed", type=_int, default=0)
+    rec.add_argument("--preset", choices=_presets(), default="fast")
+    rec.add_argument("--images", action="store_true", help="also store the stereo images")
+    rec.add_argument("--out", required=True, help="recording file, e.g. run.npz")
+    rec.set_defaults(func=_cmd_record)
+
+    m = sub.add_parser("map", help="map a recording (no MuJoCo needed)",
+                       description="Replay a recording through fusion.Mapper and write the maps "
+                                   "(maps.npz), figures and nav2 map files into --out.")
+    m.add_argument("recording", help="a recording .npz (sonarsift record, or your robot's data)")
+    m.add_argument("--resolution", type=float, default=None,
+                   help="grid cell size in metres (default: the recording's)")
+    m.add_argument("--out", required=True, help="output folder")
+    m.set_defaults(func=_cmd_map)
+    return p
+
+
+def _cmd_reproduce(a) -> int:
+    from .reproduce import reproduce
+
+    metrics = reproduce(a.out, scene=a.scene, start=a.start, goal=a.goal, seed=a.seed,
+                        preset=a.preset)
+    run = metrics["run"]
+    brier = {k: v["brier"] for k, v in metrics["maps"].items()}
+    print(f"wrote {a.out}/report.md, metrics.json and figures ({run['wall_total_s']:.1f} s; "
+          f"Brier bayes sonar {brier['bayes_sonar']:.3f} -> fused {brier['bayes_fused']:.3f})")
+    return 0
+
+
+def _cmd_bench(a) -> int:
+    from .sweep import bench
+
+    res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers, backend=a.backend,
+                address=a.address, preset=a.preset)
+    print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
+          f"{res['n_skipped']} already done)")
+    return 0
+
+
+def _cmd_perf(a) -> int:
+    from .perf import perf
+
+    perf(quick=a.quick, only=a.only)
+    return 0
+
+
+def _cmd_record(a) -> int:
+    from .record import record
+
+    res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
+                 images=a.images)
+    print(f"wrote {res['path']} ({res['n_scans']} scans, {res['n_frames']} stereo frames)")
+    return 0
+
+
+def _cmd_map(a) -> int:
+    from .record import map_recording
+
+    if a.resolution is not None and not a.resolution > 0:
+        raise ValueError(f"--resolution must be > 0, got {a.resolution}")
+    map_recording(a.recording, a.out, resolution=a.resolution)
+    print(f"wrote maps, figures and nav2 files to {a.out}")
+    return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename and str(exc.filename) not in text:
+        text = f"{text}: {exc.filename}"
+    return " ".join(text.split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``sonarsift`` with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("sonarsift: interrupted; finished work is kept (bench: rerun with the same --out "
+              "to resume)", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        print(f"sonarsift: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except RuntimeError as exc:
+        # e.g. no OpenGL context for the cameras: a clear message, no traceback.
+        print(f"sonarsift: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""Atomic output files and the Markdown reports of ``reproduce`` and ``bench``.
+
+Every file is written to a temporary name in its folder and renamed with
+``os.replace``, so an interrupted run leaves either the old file or the new
+one, never half of one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = [
+    "check_writable",
+    "reproduce_report",
+    "sweep_report",
+    "write_json",
+    "write_text",
+]
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (temporary file in the same folder, then rename)."""
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=d)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _clean(obj):
+    """JSON-able copy: numpy scalars to Python, non-finite floats to None."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, np.bool_ | bool):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    return obj
+
+
+def write_json(path: str | os.PathLike, obj) -> None:
+    """Write ``obj`` as indented JSON atomically (NaN and inf become ``null``)."""
+    write_text(path, json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n")
+
+
+def check_writable(out: str | os.PathLike) -> str:
+    """Create ``out`` if needed and prove a file can be written there.
+
+    Raises
+    ------
+    OSError
+        With a message naming the folder, if it cannot be created or written.
+    """
+    out = os.fspath(out)
+    try:
+        os.makedirs(out, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".probe-", dir=out)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise OSError(f"cannot write to output folder {out!r}: {exc.strerror or exc}") from None
+    return out
+
+
+def _fmt(v, digits: int = 3) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    if isinstance(v, float | np.floating):
+        v = float(v)
+        if not math.isfinite(v):
+            return "–"
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+MAP_COLUMNS = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied", "coverage")
+PATH_COLUMNS = ("status", "reached", "collision", "length_m", "length_ratio", "min_clearance_m",
+                "planning_time_s")
+
+
+def reproduce_report(metrics: dict, figures: dict[str, str], captions: dict[str, str]) -> str:
+    """Build the Markdown report of ``sonarsift reproduce``: tables, figures, captions."""
+    info = metrics.get("run", {})
+    lines = [
+        "# sonarsift reproduce",
+        "",
+        f"Scene `{info.get('scene')}`, seed {info.get('seed')}, preset `{info.get('preset')}`, "
+        f"grid {info.get('resolution')} m, {info.get('n_scans')} sonar scans, "
+        f"{info.get('n_frames')} stereo frames, survey {info.get('survey_time_s', 0):.0f} s "
+        f"simulated; start {info.get('start')}, goal {info.get('goal')}.",
+        "",
+        "## Maps against the ground truth",
+        "",
+        "Scored over the cells each sensor set observed (lower Brier and cross-entropy are "
+        "better; higher AUC, balanced accuracy, IoU and coverage are better).",
+        "",
+    ]
+    maps = metrics.get("maps", {})
+    lines.append(_table(("variant", *MAP_COLUMNS, "mean m(o,e)", "mean K"),
+                        [(k, *(v.get(c) for c in MAP_COLUMNS), v.get("mean_ignorance"),
+                          v.get("mean_conflict")) for k, v in maps.items()]))
+    claim = metrics.get("claims", {})
+    if claim:
+        lines += ["", "## The paper's claims", ""]
+        for text, ok in claim.items():
+            lines.append(f"- {text}: **{'yes' if ok else 'no'}**")
+    lines += ["", "## Paths planned on the maps, driven in MuJoCo", "",
+              "`reached`: the planner reached the goal and the robot driving the path with the "
+              "follower got there; `collision`: the robot touched an obstacle in MuJoCo; "
+              "`length_ratio`: path length over the A* length on the ground truth.", ""]
+    paths = metrics.get("paths", {})
+    lines.append(_table(("map", *PATH_COLUMNS),
+                        [(k, *(v.get(c) for c in PATH_COLUMNS)) for k, v in paths.items()]))
+    lines += ["", "## Figures", ""]
+    for key, fname in figures.items():
+        cap = captions.get(key, "")
+        lines += [f"![{key}]({fname})", "", f"*{key}*: {cap}", ""]
+    return "\n".join(lines) + "\n"
+
+
+def sweep_report(summary: dict, plots: Sequence[str]) -> str:
+    """Build the Markdown summary of ``sonarsift bench``."""
+    lines = [
+        "# sonarsift bench",
+        "",
+        f"{summary['n_tasks']} tasks ({summary['n_scenes']} scenes × {summary['n_seeds']} seeds), "
+        f"preset `{summary['preset']}`. Means with 95% confidence intervals (t distribution over "
+        "scene × seed pairs).",
+        "",
+    ]
+    for metric, table in summary["means"].items():
+        lines += [f"### {metric}", ""]
+        lines.append(_table(("method", "sensors", "n", "mean", "95% CI low", "95% CI high"),
+                            [(r["method"], r["sensors"], r["n"], r["mean"], r["ci_low"],
+                              r["ci_high"]) for r in table]))
+        lines.append("")
+    lines += ["## Paired differences Bayes − DS", "",
+              "Same scene, seed and sensors; Wilcoxon signed-rank test (p-value; – where fewer "
+              "than 2 pairs or all differences are 0).", ""]
+    lines.append(_table(("metric", "sensors", "n", "mean diff", "95% CI low", "95% CI high", "p"),
+                        [(r["metric"], r["sensors"], r["n"], r["mean"], r["ci_low"],
+                          r["ci_high"], r["p_value"]) for r in summary["paired"]]))
+    lines += ["", "## Plots", ""]
+    lines += [f"![{p}]({p})" for p in plots]
+    return "\n".join(lines) + "\n"

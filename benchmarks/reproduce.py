@@ -1,0 +1,184 @@
+"""``sonarsift reproduce``: the paper's experiment (Figs. 5–9) on one scene.
+
+Survey drive -> per-sensor Bayes and DS grids -> fused maps -> potential-field
+paths on the maps the paper plans on, each driven in MuJoCo -> figures,
+``metrics.json``, ``report.md``, nav2 exports and the saved maps in ``out``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from .survey import PLAN_MAPS, get_preset
+
+__all__ = ["reproduce"]
+
+
+def _potential(grid, spec, goal, seed: int):
+    """Return U of the potential field the planner builds on ``grid`` (for the 3-D plots)."""
+    import planner
+
+    from .survey import plan_config
+
+    cfg = plan_config(seed)
+    field = planner.PotentialField(grid, spec, cfg.field, goal=goal)
+    return np.asarray(field.U, dtype=np.float64)
+
+
+def reproduce(
+    out: str,
+    *,
+    scene: str = "office",
+    start: tuple[float, float, float] | None = None,
+    goal: tuple[float, float] | None = None,
+    seed: int = 0,
+    preset: str = "fast",
+    progress: bool = True,
+) -> dict:
+    """Run the experiment and write every output into ``out``.
+
+    Parameters
+    ----------
+    out : str
+        Output folder (created; existing files of a previous run are replaced
+        atomically, other files are left alone).
+    scene : str
+        ``"office"``, ``"random"`` or an MJCF path.
+    start : (x, y, θ), optional
+        Start pose of the survey and of every planned path (scene default, else
+        the world's default pose).
+    goal : (x, y), optional
+        Goal of the planned paths (scene default, else a seeded far reachable cell).
+    seed : int
+        Seed of the sensor noise, the goal choice and the planner's escapes
+        (and the layout of ``scene="random"``).
+    preset : {"fast", "full", "tiny"}
+        See :data:`benchmarks.survey.PRESETS`.
+
+    Returns
+    -------
+    dict
+        The contents of ``metrics.json``.
+    """
+    import fusion
+
+    from . import figures
+    from .report import check_writable, reproduce_report, write_json, write_text
+    from .survey import (
+        choose_goal,
+        make_survey_world,
+        plan_and_drive,
+        run_survey,
+        score_maps,
+    )
+
+    pre = get_preset(preset)
+    t0 = time.perf_counter()
+    # Build the world first: an unknown scene or a bad start fails before anything is written.
+    world = make_survey_world(scene, seed=seed, start=start, preset=pre)
+    with world:
+        if start is None and getattr(world, "default_start", None) is not None:
+            start = tuple(float(v) for v in world.default_start)
+            world.reset(start=start)
+        check_writable(out)
+        survey = run_survey(world, pre, progress=progress,
+                            settings={"seed": int(seed), "scene_arg": scene})
+        t_survey = time.perf_counter() - t0
+        mapper, truth, spec = survey.mapper, survey.truth, survey.spec
+        start_pose = survey.start
+        if goal is None:
+            goal = getattr(world, "default_goal", None)
+        if goal is None:
+            goal = choose_goal(truth, spec, start_pose[:2], np.random.default_rng(seed))
+        goal = (float(goal[0]), float(goal[1]))
+        if not bool(spec.contains(goal[0], goal[1])):
+            raise ValueError(f"goal {goal} lies outside the map {spec.extent}")
+        maps = mapper.maps()
+        map_scores = score_maps(mapper, truth, maps)
+        paths = plan_and_drive(world, maps, PLAN_MAPS, spec, truth, start_pose, goal, pre,
+                               seed=seed)
+    t_total = time.perf_counter() - t0
+
+    # --- figures ---------------------------------------------------------
+    figs: dict[str, str] = {}
+    captions: dict[str, str] = {}
+    figures.plot_ground_truth(os.path.join(out, "ground_truth.png"), truth, spec,
+                              route=survey.route, trajectory=survey.trajectory,
+                              start=start_pose, goal=goal)
+    figs["ground_truth"] = "ground_truth.png"
+    captions["ground_truth"] = ("Ground truth (black = occupied) with the survey route "
+                                "(dashed) and the track the robot drove (orange).")
+    layers = {"ds_m_o": maps["ds_m_o"], "ds_m_e": maps["ds_m_e"], "ds_m_oe": maps["ds_m_oe"],
+              "bayes_fused": maps["bayes_fused"], "ds_fused": maps["ds_fused"]}
+    from .survey import map_for_planning
+
+    for name in PLAN_MAPS:
+        _, fname, _ = figures.FIGURES[name]
+        p = paths[name]
+        U = _potential(map_for_planning(name, maps), spec, goal, seed)
+        figures.plot_map_figure(os.path.join(out, fname), name, layers[name], spec,
+                                truth=truth, plan_path=p["path"], trajectory=p["trajectory"],
+                                start=start_pose, goal=goal, potential=U, status=p["status"],
+                                collision=p["collision"])
+        figs[name] = fname
+        captions[name] = figures.CAPTIONS[name]
+    figures.plot_maps_overview(
+        os.path.join(out, "maps_overview.png"), maps, spec,
+        keys=["bayes_sonar", "bayes_sift", "bayes_fused", "ds_sonar", "ds_sift", "ds_fused",
+              "ds_m_o", "ds_m_e", "ds_m_oe"],
+        title="Per-sensor and fused maps")
+    figs["maps_overview"] = "maps_overview.png"
+    captions["maps_overview"] = ("Per-sensor grids (sonar, SIFT) and fused maps for both "
+                                 "methods; grey scale, white = occupied / high mass.")
+
+    # --- maps out --------------------------------------------------------
+    nav2_dir = os.path.join(out, "nav2")
+    os.makedirs(nav2_dir, exist_ok=True)
+    fusion.export_nav2(maps["bayes_fused"], spec, os.path.join(nav2_dir, "bayes_fused"))
+    fusion.export_nav2(maps["ds_fused"], spec, os.path.join(nav2_dir, "ds_fused"))
+    fusion.export_nav2(truth.astype(np.float32), spec, os.path.join(nav2_dir, "ground_truth"))
+    fusion.save_maps(os.path.join(out, "maps.npz"), spec=spec,
+                     layers={**{k: np.asarray(v) for k, v in maps.items()},
+                             "ground_truth": truth.astype(np.float32)},
+                     settings=survey.settings)
+
+    # --- metrics + report ------------------------------------------------
+    brier = {k: v["brier"] for k, v in map_scores.items()}
+    claims = {
+        "Bayes fused beats Bayes sonar-only on Brier": brier["bayes_fused"] < brier["bayes_sonar"],
+        "DS fused beats DS sonar-only on Brier": brier["ds_fused"] < brier["ds_sonar"],
+    }
+    # The per-variant scores use each variant's own observed cells; the claim
+    # is also checked on the cells the sonar observed, the same cells for both.
+    sonar_obs = np.asarray(mapper.observed("sonar"), dtype=bool)
+    common = {}
+    for method in ("bayes", "ds"):
+        for sensors in ("sonar", "fused"):
+            key = f"{method}_{sensors}"
+            common[key] = float(fusion.map_metrics(maps[key], truth, sonar_obs)["brier"])
+    claims["Bayes fused beats Bayes sonar-only on Brier over the sonar's cells"] = (
+        common["bayes_fused"] < common["bayes_sonar"])
+    claims["DS fused beats DS sonar-only on Brier over the sonar's cells"] = (
+        common["ds_fused"] < common["ds_sonar"])
+    metrics = {
+        "version": 1,
+        "run": {
+            "scene": scene, "scene_name": getattr(world, "scene_name", scene), "seed": int(seed),
+            "preset": pre.name, "resolution": spec.resolution, "start": list(start_pose),
+            "goal": list(goal), "n_scans": survey.n_scans, "n_frames": survey.n_frames,
+            "survey_reached_end": survey.reached, "survey_collision": survey.collided,
+            "survey_time_s": float(survey.trajectory[-1, 0]),
+            "wall_survey_s": t_survey, "wall_total_s": t_total,
+        },
+        "maps": map_scores,
+        "paths": {k: {kk: vv for kk, vv in v.items() if kk not in ("path", "trajectory")}
+                  for k, v in paths.items()},
+        "claims": claims,
+        "brier_on_sonar_cells": common,
+    }
+    write_json(os.path.join(out, "metrics.json"), metrics)
+    write_text(os.path.join(out, "report.md"), reproduce_report(metrics, figs, captions))
+    return metrics

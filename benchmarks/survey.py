@@ -1,0 +1,633 @@
+"""The one survey drive shared by ``reproduce``, ``bench`` and ``record``.
+
+A robot in a :class:`sim.World` follows a survey route with the planner's
+:class:`~planner.PathFollower`; every control step it reads the sonar ring,
+every few steps the stereo pair, and a :class:`fusion.Mapper` maps live while
+a :class:`fusion.Recording` keeps what was measured (so ``sonarsift map`` can
+replay it without MuJoCo). Then paths planned on the maps are driven from the
+start pose, and collisions are recorded.
+
+Order inside one control step is fixed: ``add_scan`` first, then
+``add_landmarks`` (the order :func:`fusion.replay` uses at equal timestamps),
+so replaying the recording gives the live maps bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "METHODS",
+    "PLAN_MAPS",
+    "PRESETS",
+    "SENSORS",
+    "DriveResult",
+    "Preset",
+    "SurveyResult",
+    "choose_goal",
+    "drive_path",
+    "get_preset",
+    "make_survey_world",
+    "map_for_planning",
+    "plan_and_drive",
+    "plan_config",
+    "run_survey",
+    "score_maps",
+    "sonar_model_for",
+    "survey_route",
+]
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Settings trading fidelity for speed.
+
+    Parameters
+    ----------
+    name : str
+        Preset name, recorded in every output.
+    resolution : float
+        Map and ground-truth cell size, metres.
+    camera_width, camera_height : int
+        Stereo image size, pixels.
+    stereo_every : int
+        Read the stereo pair every this many control steps (sonar every step).
+    control_dt : float
+        Control period, seconds of simulated time per ``World.step``.
+    route_spacing : float
+        Spacing of the coverage waypoints for scenes without a route, metres.
+    max_survey_s : float
+        Simulated-time budget of the survey drive, seconds.
+    max_drive_s : float
+        Simulated-time budget of driving each planned path, seconds.
+    noise : bool
+        Turn the world's seeded sonar noise model on.
+    """
+
+    name: str
+    resolution: float = 0.05
+    camera_width: int = 320
+    camera_height: int = 240
+    stereo_every: int = 3
+    control_dt: float = 0.1
+    route_spacing: float = 1.0
+    max_survey_s: float = 600.0
+    max_drive_s: float = 120.0
+    noise: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.resolution > 0:
+            raise ValueError(f"preset resolution must be > 0, got {self.resolution}")
+        if self.camera_width < 16 or self.camera_height < 16:
+            raise ValueError("preset camera images must be at least 16x16 pixels")
+        if self.stereo_every < 1:
+            raise ValueError(f"preset stereo_every must be >= 1, got {self.stereo_every}")
+        if not self.control_dt > 0:
+            raise ValueError(f"preset control_dt must be > 0, got {self.control_dt}")
+        if not (self.max_survey_s > 0 and self.max_drive_s > 0):
+            raise ValueError("preset time budgets must be > 0")
+        if not self.route_spacing > 0:
+            raise ValueError(f"preset route_spacing must be > 0, got {self.route_spacing}")
+
+
+# "fast" is what CI runs end to end (about a minute on 2 cores); "tiny" keeps
+# the test suite's sweeps short; "full" is the paper-like setting.
+PRESETS: dict[str, Preset] = {
+    "full": Preset("full", resolution=0.05, camera_width=320, camera_height=240, stereo_every=2),
+    "fast": Preset(
+        "fast", resolution=0.1, camera_width=160, camera_height=120, stereo_every=4,
+        control_dt=0.2, route_spacing=1.5, max_survey_s=300.0, max_drive_s=90.0,
+    ),
+    "tiny": Preset(
+        "tiny", resolution=0.1, camera_width=96, camera_height=72, stereo_every=6,
+        control_dt=0.25, route_spacing=2.5, max_survey_s=80.0, max_drive_s=60.0,
+    ),
+}
+
+
+def get_preset(name: str) -> Preset:
+    """Return the preset called ``name`` (``ValueError`` naming the choices otherwise)."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}") from None
+
+
+def _world_config(preset: Preset, seed: int):
+    """Build a ``sim.WorldConfig`` for ``preset`` (image size, noise)."""
+    import sim
+
+    base = sim.WorldConfig()
+    names = {f.name for f in dataclasses.fields(base)}
+    changes: dict[str, Any] = {}
+    if "camera_width" in names:
+        changes["camera_width"] = preset.camera_width
+    if "camera_height" in names:
+        changes["camera_height"] = preset.camera_height
+    if preset.noise:
+        # Mild, seeded sonar noise so that seeds differ; off in the world's defaults.
+        for key, value in (
+            ("range_sigma_rel", 0.01),
+            ("dropout_prob", 0.01),
+            ("specular_prob", 0.02),
+        ):
+            if key in names:
+                changes[key] = value
+        for key in ("noise_seed", "seed"):
+            if key in names:
+                changes[key] = int(seed)
+                break
+    return dataclasses.replace(base, **changes)
+
+
+def make_survey_world(
+    scene: str,
+    *,
+    seed: int = 0,
+    layout_seed: int | None = None,
+    start: tuple[float, float, float] | None = None,
+    preset: Preset,
+):
+    """Build the world for a survey.
+
+    Parameters
+    ----------
+    scene : str
+        ``"office"``, ``"random"`` or a path to an MJCF scene file.
+    seed : int
+        Noise seed of this run.
+    layout_seed : int, optional
+        Layout seed for ``scene="random"`` (defaults to ``seed``).
+    start : (x, y, θ), optional
+        Start pose; the scene's default otherwise.
+    preset : Preset
+        Image size and noise settings.
+
+    Returns
+    -------
+    sim.World
+    """
+    import sim
+
+    config = _world_config(preset, seed)
+    world_seed = layout_seed if (scene == "random" and layout_seed is not None) else seed
+    return sim.make_world(scene, seed=world_seed, start=start, config=config)
+
+
+def _free_for_robot(truth: np.ndarray, spec, robot_radius: float) -> np.ndarray:
+    """Cells whose centre lies at least ``robot_radius`` from every occupied cell."""
+    from scipy import ndimage
+
+    dist = ndimage.distance_transform_edt(~truth) * spec.resolution
+    return dist > robot_radius
+
+
+def _reachable(free: np.ndarray, spec, xy) -> np.ndarray:
+    """Return the component of ``free`` holding the cell under ``xy`` (or the nearest)."""
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3), bool))
+    r, c = spec.world_to_cell(xy[0], xy[1], check=False)
+    r, c = int(r), int(c)
+    if spec.in_bounds(r, c) and labels[r, c] > 0:
+        return labels == labels[r, c]
+    rows, cols = np.nonzero(free)
+    if rows.size == 0:
+        raise ValueError("the scene has no free space wide enough for the robot")
+    k = int(np.argmin((rows - r) ** 2 + (cols - c) ** 2))
+    return labels == labels[rows[k], cols[k]]
+
+
+def _connect(truth: np.ndarray, spec, a, b) -> np.ndarray:
+    """Return a collision-free polyline from ``a`` to ``b`` on the ground truth (A*).
+
+    The survey follower cuts corners (pure pursuit), so the route keeps more
+    than the robot's radius from walls where the layout allows it.
+    """
+    import planner
+
+    for radius in (0.45, 0.35, 0.28):
+        path = planner.astar(truth, spec, a, b, config=planner.FieldConfig(robot_radius=radius))
+        if path is not None:
+            return _simplify(np.asarray(path, dtype=np.float64), truth, spec, radius)
+    return np.asarray([a, b], dtype=np.float64)
+
+
+def _simplify(path: np.ndarray, truth: np.ndarray, spec, radius: float) -> np.ndarray:
+    """Drop A* staircase points where the straight segment keeps ``radius`` clearance."""
+    from scipy import ndimage
+
+    dist = ndimage.distance_transform_edt(~truth) * spec.resolution
+    def clear(p, q) -> bool:
+        n = max(2, int(np.ceil(np.hypot(*(q - p)) / (0.5 * spec.resolution))) + 1)
+        t = np.linspace(0.0, 1.0, n)[:, None]
+        pts = p + t * (q - p)
+        r, c = spec.world_to_cell(pts[:, 0], pts[:, 1], check=False)
+        ok = spec.in_bounds(r, c)
+        if not ok.all():
+            return False
+        return bool(np.all(dist[r, c] > radius))
+
+    out = [path[0]]
+    i = 0
+    while i < len(path) - 1:
+        j = len(path) - 1
+        while j > i + 1 and not clear(path[i], path[j]):
+            j -= 1
+        out.append(path[j])
+        i = j
+    return np.asarray(out)
+
+
+def survey_route(world, truth: np.ndarray, spec, start_xy, preset: Preset) -> np.ndarray:
+    """Return the survey route: the scene's own, or coverage waypoints on the ground truth.
+
+    The route starts at ``start_xy``; the leg from the start to the scene's
+    first waypoint, and every leg between coverage waypoints (which are
+    ordered by geodesic distance, not mutually visible), is an A* path on the
+    ground truth, so the route never crosses a wall.
+
+    Returns
+    -------
+    (N, 2) float64
+        Waypoints in world coordinates, starting at ``start_xy``.
+    """
+    start_xy = np.asarray(start_xy[:2], dtype=np.float64)
+    route = world.survey_route()
+    truth = np.asarray(truth, dtype=bool)
+    if route is not None and len(route) > 0:
+        route = np.asarray(route, dtype=np.float64).reshape(-1, 2)
+        lead = _connect(truth, spec, start_xy, route[0])
+        return np.vstack([lead[:-1], route])
+    import planner
+
+    wps = np.asarray(
+        planner.coverage_waypoints(~truth, spec, (float(start_xy[0]), float(start_xy[1])),
+                                   spacing=preset.route_spacing),
+        dtype=np.float64,
+    ).reshape(-1, 2)
+    legs = [start_xy[None, :]]
+    prev = start_xy
+    for wp in wps:
+        if np.hypot(*(wp - prev)) < 1e-9:
+            continue
+        legs.append(_connect(truth, spec, prev, wp)[1:])
+        prev = wp
+    return np.vstack(legs)
+
+
+def choose_goal(truth: np.ndarray, spec, start_xy, rng: np.random.Generator,
+                *, robot_radius: float = 0.25, margin: float = 0.15) -> tuple[float, float]:
+    """Choose a goal reachable from ``start_xy`` on the ground truth, far from it.
+
+    Drawn (seeded) among the reachable cells with clearance of at least
+    ``robot_radius + margin`` whose straight-line distance from the start is
+    in the top quarter of those cells, so paths cross the office.
+    """
+    free = _free_for_robot(np.asarray(truth, bool), spec, robot_radius + margin)
+    comp = _reachable(free, spec, start_xy)
+    rows, cols = np.nonzero(comp)
+    x, y = spec.cell_to_world(rows, cols)
+    d = np.hypot(x - start_xy[0], y - start_xy[1])
+    far = np.nonzero(d >= np.quantile(d, 0.75))[0]
+    k = int(rng.choice(far))
+    return float(x[k]), float(y[k])
+
+
+@dataclass
+class SurveyResult:
+    """What a survey produced."""
+
+    mapper: Any
+    recording: Any
+    truth: np.ndarray
+    spec: Any
+    route: np.ndarray
+    trajectory: np.ndarray  # (T, 4) t, x, y, θ
+    start: tuple[float, float, float]
+    collided: bool
+    reached: bool
+    n_scans: int
+    n_frames: int
+    settings: dict = field(default_factory=dict)
+
+
+def sonar_model_for(cfg, resolution: float):
+    """Build the sonar inverse model matching a world's sonar ring.
+
+    Aperture and ranges from the world's config; the range tolerance ε is the
+    model's default but at least one cell, so the echo band cannot fall
+    between cell centres (the same choice as the env's).
+    """
+    import fusion
+
+    default = fusion.SonarModel()
+    return fusion.SonarModel(
+        aperture=math.radians(float(cfg.sonar_aperture_deg)),
+        epsilon=max(float(default.epsilon), float(resolution)),
+        min_range=float(cfg.sonar_min_range),
+        max_range=float(cfg.sonar_max_range),
+    )
+
+
+def mapper_settings(mapper) -> dict:
+    """JSON-able settings of a Mapper (to rebuild an identical one on replay)."""
+    out: dict[str, Any] = {"t_o": float(getattr(mapper, "t_o", 0.6))}
+    for name in ("sonar_model", "stereo_config"):
+        obj = getattr(mapper, name, None)
+        if obj is not None and dataclasses.is_dataclass(obj):
+            out[name] = {k: _jsonable(v) for k, v in dataclasses.asdict(obj).items()}
+    return out
+
+
+def _jsonable(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, tuple):
+        return [_jsonable(x) for x in v]
+    return v
+
+
+def run_survey(
+    world,
+    preset: Preset,
+    *,
+    route: np.ndarray | None = None,
+    keep_frames: bool = False,
+    progress: bool = True,
+    settings: dict | None = None,
+    desc: str = "survey",
+) -> SurveyResult:
+    """Drive the survey route, mapping live and recording every measurement.
+
+    Parameters
+    ----------
+    world : sim.World
+        The world, robot at its start pose.
+    preset : Preset
+        Grid resolution, stereo rate, control period and time budget.
+    route : (N, 2), optional
+        Waypoints; the scene's survey route or coverage waypoints by default.
+    keep_frames : bool
+        Keep the stereo images in the recording.
+    progress : bool
+        Show a tqdm bar (on a terminal).
+    settings : dict, optional
+        Extra JSON-able settings stored in the recording.
+
+    Returns
+    -------
+    SurveyResult
+    """
+    from tqdm import tqdm
+
+    import fusion
+    import planner
+
+    truth, spec = world.ground_truth(resolution=preset.resolution)
+    truth = np.asarray(truth, dtype=bool)
+    start = tuple(float(v) for v in world.pose())
+    if route is None:
+        route = survey_route(world, truth, spec, start[:2], preset)
+    mapper = fusion.Mapper(spec, sonar_model=sonar_model_for(world.config, spec.resolution))
+    follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
+    scans, landmarks, frames, poses = [], [], [], []
+    collided = False
+    n_steps = math.ceil(preset.max_survey_s / preset.control_dt)
+    bar = tqdm(total=n_steps, desc=desc, unit="step", disable=None if progress else True,
+               leave=False)
+    step = 0
+    try:
+        while step < n_steps and not follower.reached:
+            pose = world.pose()
+            t = float(world.time)
+            poses.append((t, float(pose[0]), float(pose[1]), float(pose[2])))
+            scan = world.sonar()
+            mapper.add_scan(scan)
+            scans.append(scan)
+            if step % preset.stereo_every == 0:
+                frame = world.stereo()
+                lm = mapper.add_stereo(frame)
+                landmarks.append(lm)
+                if keep_frames:
+                    frames.append(frame)
+            v, omega = follower.command(pose)
+            world.step(float(v), float(omega), duration=preset.control_dt)
+            collided = collided or bool(world.collided())
+            step += 1
+            bar.update(1)
+    finally:
+        bar.close()
+    pose = world.pose()
+    poses.append((float(world.time), float(pose[0]), float(pose[1]), float(pose[2])))
+    traj = np.asarray(poses, dtype=np.float64)
+    all_settings = {
+        "scene": getattr(world, "scene_name", None),
+        "preset": dataclasses.asdict(preset),
+        "spec": {"origin": list(spec.origin), "resolution": spec.resolution,
+                 "shape": list(spec.shape)},
+        "mapper": mapper_settings(mapper),
+        "world_config": {k: _jsonable(v) for k, v in dataclasses.asdict(world.config).items()}
+        if dataclasses.is_dataclass(getattr(world, "config", None)) else {},
+        "start": list(start),
+    }
+    if settings:
+        all_settings.update(settings)
+    recording = fusion.Recording(scans=scans, landmarks=landmarks, frames=frames,
+                                 poses=traj, settings=all_settings)
+    return SurveyResult(
+        mapper=mapper, recording=recording, truth=truth, spec=spec,
+        route=np.asarray(route, dtype=np.float64), trajectory=traj, start=start,
+        collided=collided, reached=bool(follower.reached), n_scans=len(scans),
+        n_frames=len(landmarks), settings=all_settings,
+    )
+
+
+# --- planning on the maps -------------------------------------------------
+
+#: Maps the paper plans on (Figs. 5–9), in figure order.
+PLAN_MAPS = ("bayes_fused", "ds_m_o", "ds_m_e", "ds_m_oe", "ds_fused")
+
+
+def map_for_planning(name: str, maps: dict[str, np.ndarray]) -> np.ndarray:
+    """Return an occupancy-like map (high = obstacle) for planning on map ``name``.
+
+    - ``bayes_*``: P(occupied) as it is.
+    - ``ds_sonar``, ``ds_sift``, ``ds_fused``: the pignistic BetP(o) (MODEL.md, Fig. 9).
+    - ``ds_m_o``: m_o read as P(occupied); cells without evidence (m_o = 0) look
+      free, as the black region the paper plans in (Fig. 6).
+    - ``ds_m_e``: 1 − m_e; cells without evidence count as obstacles (the robot
+      only drives where emptiness is confirmed, Fig. 7).
+    - ``ds_m_oe``: max(m_o, m_oe): a cell is blocked where it is probably occupied
+      or mostly unknown, so the path stays in the low-ignorance region the
+      paper plans in (Fig. 8) without crossing confirmed obstacles.
+    """
+    if name.startswith("bayes_") or name in ("ds_sonar", "ds_sift", "ds_fused"):
+        return np.asarray(maps[name], dtype=np.float32)
+    if name == "ds_m_o":
+        return np.asarray(maps["ds_m_o"], dtype=np.float32)
+    if name == "ds_m_e":
+        return (1.0 - np.asarray(maps["ds_m_e"], dtype=np.float32)).astype(np.float32)
+    if name == "ds_m_oe":
+        return np.maximum(maps["ds_m_o"], maps["ds_m_oe"]).astype(np.float32)
+    raise ValueError(f"no planning map called {name!r}")
+
+
+#: Inflation radius the planner uses, metres. The robot is 0.45 m across
+#: (half-width 0.225 m); sonar cones widen walls by about a cell on each side,
+#: which closes the office's 1 m doors at 0.25 m inflation on a 0.1 m grid.
+#: The repulsive potential keeps paths centred in gaps, and the MuJoCo drive
+#: (collision) and ``path_metrics`` at 0.25 m on the ground truth judge them.
+PLAN_ROBOT_RADIUS = 0.2
+
+
+def plan_config(seed: int = 0):
+    """Return the planner settings used everywhere (escape on, seeded, 0.2 m inflation)."""
+    import planner
+
+    return planner.PlannerConfig(field=planner.FieldConfig(robot_radius=PLAN_ROBOT_RADIUS),
+                                 seed=int(seed))
+
+
+@dataclass
+class DriveResult:
+    """Driving one planned path in MuJoCo."""
+
+    reached: bool
+    collision: bool
+    trajectory: np.ndarray  # (T, 3) x, y, θ
+    time_s: float
+
+
+def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
+               preset: Preset) -> DriveResult:
+    """Drive ``path`` from ``start`` with the PathFollower; record any collision."""
+    import planner
+
+    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    world.reset(start=start)
+    traj = [tuple(float(v) for v in world.pose())]
+    if len(path) < 2:
+        return DriveResult(False, False, np.asarray(traj), 0.0)
+    follower = planner.PathFollower(path)
+    collision = False
+    n_steps = math.ceil(preset.max_drive_s / preset.control_dt)
+    for _ in range(n_steps):
+        if follower.reached:
+            break
+        v, omega = follower.command(world.pose())
+        world.step(float(v), float(omega), duration=preset.control_dt)
+        collision = collision or bool(world.collided())
+        traj.append(tuple(float(v) for v in world.pose()))
+    return DriveResult(bool(follower.reached), collision, np.asarray(traj),
+                       float(world.time))
+
+
+def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: Preset,
+                   *, seed: int = 0) -> dict[str, dict]:
+    """Plan on each map in ``names``, drive each path, score it against ground truth.
+
+    Returns
+    -------
+    dict
+        Per map name: ``status``, ``reached`` (plan reached the goal and the
+        robot got there), ``plan_reached``, ``drive_reached``, ``collision``
+        (MuJoCo), ``length_m``, ``length_ratio``, ``min_clearance_m``,
+        ``planning_time_s``, ``escapes``, and the arrays ``path``,
+        ``trajectory`` (dropped before JSON).
+    """
+    import planner
+
+    cfg = plan_config(seed)
+    out = {}
+    for name in names:
+        grid = map_for_planning(name, maps)
+        res = planner.plan(grid, spec, (start[0], start[1]), (goal[0], goal[1]), cfg)
+        path = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
+        status = getattr(res.status, "value", str(res.status))
+        if len(path) >= 2:
+            pm = planner.path_metrics(path, truth, spec)
+        else:
+            pm = {"length_m": 0.0, "length_ratio": float("nan"),
+                  "min_clearance_m": float("nan"), "collides": False}
+        if bool(res.reached):
+            drive = drive_path(world, path, start, preset)
+        else:
+            drive = DriveResult(False, False, np.asarray([start]), 0.0)
+        out[name] = {
+            "status": status,
+            "plan_reached": bool(res.reached),
+            "drive_reached": drive.reached,
+            "reached": bool(res.reached) and drive.reached,
+            "collision": drive.collision,
+            "success": bool(res.reached) and drive.reached and not drive.collision,
+            "length_m": float(pm["length_m"]),
+            "length_ratio": _f(pm.get("length_ratio")),
+            "min_clearance_m": _f(pm.get("min_clearance_m")),
+            "path_collides_truth": bool(pm.get("collides", False)),
+            "planning_time_s": float(res.time_s),
+            "escapes": int(getattr(res, "escapes", 0)),
+            "path": path,
+            "trajectory": drive.trajectory,
+        }
+    return out
+
+
+def _f(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+# --- map scores -----------------------------------------------------------
+
+METHODS = ("bayes", "ds")
+SENSORS = ("sonar", "sift", "fused")
+
+
+def ds_layers(mapper, sensors: str) -> tuple[np.ndarray, np.ndarray]:
+    """DS masses (H, W, 3) and accumulated conflict (H, W) of one DS grid of ``mapper``."""
+    if sensors == "fused":
+        masses, k = mapper.ds_fused()
+        return np.asarray(masses), np.asarray(k)
+    grid = mapper.ds_sonar if sensors == "sonar" else mapper.ds_sift
+    return np.asarray(grid.masses), np.asarray(grid.conflict)
+
+
+def score_maps(mapper, truth: np.ndarray, maps: dict | None = None) -> dict[str, dict]:
+    """Map metrics of every variant ``{method}_{sensors}`` against the ground truth.
+
+    Each entry holds ``fusion.map_metrics`` over the cells that sensor set
+    observed (``brier``, ``cross_entropy``, ``auc``, ``balanced_accuracy``,
+    ``iou_occupied``, ``coverage``); DS entries add ``mean_ignorance`` (mean
+    m_oe) and ``mean_conflict`` (mean K) over the same cells.
+    """
+    import fusion
+
+    truth = np.asarray(truth, dtype=bool)
+    maps = mapper.maps() if maps is None else maps
+    out: dict[str, dict] = {}
+    for method in METHODS:
+        for sensors in SENSORS:
+            key = f"{method}_{sensors}"
+            observed = np.asarray(mapper.observed(sensors), dtype=bool)
+            m = fusion.map_metrics(maps[key], truth, observed, free_space=~truth)
+            entry = {k: float(v) for k, v in m.items()}
+            if method == "ds":
+                masses, k = ds_layers(mapper, sensors)
+                if observed.any():
+                    entry["mean_ignorance"] = float(masses[..., 2][observed].mean())
+                    entry["mean_conflict"] = float(k[observed].mean())
+                else:
+                    entry["mean_ignorance"] = float("nan")
+                    entry["mean_conflict"] = float("nan")
+            out[key] = entry
+    return out

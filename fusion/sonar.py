@@ -1,0 +1,691 @@
+"""Sonar inverse sensor model: occupied and empty evidence over one beam's footprint.
+
+Implements MODEL.md eqs. (1)–(3), corrected (Elfes free-space fall-off, κ(r) =
+min(1, r_ref/r) instead of 1/r, angular weight A_n), and the fused scan update
+that feeds a Bayes and a Dempster-Shafer grid from the same evidence in one
+pass. Work per beam is over the beam's bounding box clipped to the grid (never
+wrapped), so its cost grows with the beam's area, not with the grid.
+
+The hot loops are numba kernels compiled with ``cache=True``; see
+:func:`cached_njit` for what happens on a read-only install.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .types import CellEvidence, GridSpec, SonarScan
+
+__all__ = [
+    "BeamEvidence",
+    "SonarModel",
+    "sonar_evidence",
+    "sonar_evidence_dense",
+]
+
+#: Cells closer than this to the transducer (metres) are untouched: the bearing
+#: of a cell centre on top of the sensor is undefined (MODEL.md's δ = 0 case).
+DELTA_MIN = 1e-9
+#: P_s is kept inside [P_EPS, 1 - P_EPS] before its logit, so evidence of
+#: exactly 1 (possible from hand-made CellEvidence) saturates instead of
+#: producing an infinite log-odds.
+P_EPS = 1e-6
+#: Dempster's rule is skipped (grid update) or replaced by Yager's rule
+#: (combination of two maps) where the normaliser 1 - K falls below this.
+K_FLOOR = 1e-6
+
+
+def cached_njit(fn=None, **kwargs):
+    """``numba.njit(cache=True)`` that survives an install where no cache can be written.
+
+    numba stores its cache in ``__pycache__`` next to the source, falls back to
+    the user cache directory (``~/.cache/numba`` or ``NUMBA_CACHE_DIR`` if
+    set), and raises ``RuntimeError`` at decoration time when neither is
+    writable. Then this decorator warns once and compiles without a cache (the
+    code still works; each new process pays the compile on first call).
+    Set ``NUMBA_CACHE_DIR`` to a writable folder to keep caching. Kernels use
+    ``error_model="numpy"`` (IEEE division, no per-division checks); every
+    division in them has a guarded denominator.
+    """
+    kwargs.setdefault("error_model", "numpy")  # no ZeroDivisionError checks in hot loops
+
+    def wrap(f):
+        try:
+            return numba.njit(cache=True, **kwargs)(f)
+        except RuntimeError as exc:  # no cache locator available
+            warnings.warn(
+                f"numba cannot cache {f.__name__} ({exc}); compiling without a cache. "
+                f"Set NUMBA_CACHE_DIR to a writable directory (now "
+                f"{os.environ.get('NUMBA_CACHE_DIR', 'unset')}).",
+                stacklevel=2,
+            )
+            return numba.njit(cache=False, **kwargs)(f)
+
+    return wrap if fn is None else wrap(fn)
+
+
+@dataclass(frozen=True)
+class SonarModel:
+    """Parameters of the sonar inverse model (MODEL.md eqs. (1)–(3), corrected).
+
+    Parameters
+    ----------
+    aperture : float
+        Full beam aperture Ψ, radians, in (0, π). Default 25°.
+    epsilon : float
+        Range tolerance ε, metres (> 0): the occupied band is [r − ε, r + ε].
+        On a grid coarser than ε the band is widened to one cell
+        (ε_eff = max(ε, resolution)), else it could fall between cell centres.
+    min_range : float
+        Blind zone μ, metres (≥ 0): cells with δ < μ are untouched and
+        readings r < μ are invalid and skipped.
+    max_range : float
+        R_max, metres (> μ). Readings r ≥ R_max count as "no echo".
+    m_max : float
+        Cap on evidence, in (0, 1): Φ_o, Φ_e are clipped to [0, m_max], which
+        keeps Dempster's rule away from total conflict.
+    r_ref : float
+        Reference range of κ(r) = min(1, r_ref / r), metres (> 0).
+    no_echo : {"free", "skip"}
+        What a no-echo reading does: "free" is a free-space-only update out to
+        R_max scaled by ``no_echo_weight`` (nav2's ``clear_on_max_reading``);
+        "skip" ignores the reading.
+    no_echo_weight : float
+        Scale of the free evidence of a no-echo reading, in (0, 1].
+    """
+
+    aperture: float = math.radians(25.0)
+    epsilon: float = 0.1
+    min_range: float = 0.1
+    max_range: float = 5.0
+    m_max: float = 0.98
+    r_ref: float = 1.0
+    no_echo: str = "free"
+    no_echo_weight: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("aperture", "epsilon", "min_range", "max_range", "m_max", "r_ref",
+                     "no_echo_weight"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(
+                value
+            ):
+                raise ValueError(f"SonarModel.{name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if not 0.0 < self.aperture < math.pi:
+            raise ValueError(f"SonarModel.aperture must be in (0, pi) radians, got {self.aperture}")
+        if not self.epsilon > 0.0:
+            raise ValueError(f"SonarModel.epsilon must be > 0, got {self.epsilon}")
+        if not 0.0 <= self.min_range < self.max_range:
+            raise ValueError(
+                "SonarModel needs 0 <= min_range < max_range, got "
+                f"{self.min_range}, {self.max_range}"
+            )
+        if not 0.0 < self.m_max < 1.0:
+            raise ValueError(f"SonarModel.m_max must be in (0, 1), got {self.m_max}")
+        if not self.r_ref > 0.0:
+            raise ValueError(f"SonarModel.r_ref must be > 0, got {self.r_ref}")
+        if self.no_echo not in ("free", "skip"):
+            raise ValueError(f"SonarModel.no_echo must be 'free' or 'skip', got {self.no_echo!r}")
+        if not 0.0 < self.no_echo_weight <= 1.0:
+            raise ValueError(
+                f"SonarModel.no_echo_weight must be in (0, 1], got {self.no_echo_weight}"
+            )
+
+    @classmethod
+    def from_scan(cls, scan: SonarScan, **overrides) -> SonarModel:
+        """Build a model with the scan's aperture, minimum and maximum range (rest default)."""
+        kw = dict(aperture=scan.aperture, min_range=scan.min_range, max_range=scan.max_range)
+        kw.update(overrides)
+        return cls(**kw)
+
+    def epsilon_for(self, spec: GridSpec) -> float:
+        """Return the effective ε on ``spec``: at least one cell (MODEL.md)."""
+        return max(self.epsilon, spec.resolution)
+
+    def _params(self, spec: GridSpec) -> tuple:
+        return (
+            0.5 * self.aperture,
+            self.epsilon_for(spec),
+            self.min_range,
+            self.max_range,
+            self.m_max,
+            self.r_ref,
+            1 if self.no_echo == "free" else 0,
+            self.no_echo_weight,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class BeamEvidence:
+    """Evidence of one beam over a window of the grid.
+
+    Parameters
+    ----------
+    row0, col0 : int
+        Grid cell of the window's ``[0, 0]`` element.
+    phi_o, phi_e : (h, w) float32
+        Occupied and empty evidence Φ_o, Φ_e; 0 where the cell is untouched.
+        An empty window (``h == 0`` or ``w == 0``) means the reading was
+        skipped or the beam misses the grid.
+    """
+
+    row0: int
+    col0: int
+    phi_o: np.ndarray
+    phi_e: np.ndarray
+
+    @property
+    def window(self) -> tuple[slice, slice]:
+        """Slices selecting the window in a full ``(H, W)`` grid."""
+        h, w = self.phi_o.shape
+        return slice(self.row0, self.row0 + h), slice(self.col0, self.col0 + w)
+
+    @property
+    def touched(self) -> np.ndarray:
+        """``(h, w)`` bool: cells that get any evidence."""
+        return (self.phi_o > 0) | (self.phi_e > 0)
+
+    def to_cells(self, spec: GridSpec) -> CellEvidence:
+        """Return the touched cells as :class:`CellEvidence` (flat C-order indices)."""
+        rr, cc = np.nonzero(self.touched)
+        idx = np.ravel_multi_index((rr + self.row0, cc + self.col0), spec.shape).astype(np.int64)
+        return CellEvidence(idx, self.phi_o[rr, cc], self.phi_e[rr, cc])
+
+    def dense(self, spec: GridSpec) -> tuple[np.ndarray, np.ndarray]:
+        """Full-grid ``(phi_o, phi_e)`` float32 arrays, zero outside the window."""
+        po = np.zeros(spec.shape, np.float32)
+        pe = np.zeros(spec.shape, np.float32)
+        po[self.window] = self.phi_o
+        pe[self.window] = self.phi_e
+        return po, pe
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@cached_njit
+def _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols):
+    """Cell window ``(r0, r1, c0, c1)`` (inclusive) covering the sector, clipped to the grid.
+
+    The sector's bounding box is spanned by the apex, the two edge end points
+    and the arc's extreme points at the axis directions inside the aperture.
+    One cell of margin on each side guards against rounding; the kernels test
+    every cell exactly, so the margin only costs a few cells. Returns
+    ``r0 > r1`` when the beam misses the grid.
+    """
+    xmin = xs
+    xmax = xs
+    ymin = ys
+    ymax = ys
+    for k in range(2):
+        a = th - half if k == 0 else th + half
+        px = xs + r_far * math.cos(a)
+        py = ys + r_far * math.sin(a)
+        xmin = min(xmin, px)
+        xmax = max(xmax, px)
+        ymin = min(ymin, py)
+        ymax = max(ymax, py)
+    for k in range(4):
+        a = 0.5 * math.pi * k
+        d = (a - th + math.pi) % (2.0 * math.pi) - math.pi
+        if abs(d) <= half:
+            px = xs + r_far * math.cos(a)
+            py = ys + r_far * math.sin(a)
+            xmin = min(xmin, px)
+            xmax = max(xmax, px)
+            ymin = min(ymin, py)
+            ymax = max(ymax, py)
+    # Clip in floating point first: a pose far off the grid must not overflow int.
+    c0 = max(math.floor((xmin - ox) / res - 0.5), 0.0)
+    c1 = min(math.ceil((xmax - ox) / res - 0.5), cols - 1.0)
+    r0 = max(math.floor((ymin - oy) / res - 0.5), 0.0)
+    r1 = min(math.ceil((ymax - oy) / res - 0.5), rows - 1.0)
+    if c0 > c1 or r0 > r1:
+        return 0, -1, 0, -1
+    return int(r0), int(r1), int(c0), int(c1)
+
+
+@cached_njit
+def _beam_setup(r, echo, eps, mu, rmax, r_ref, free_mode, w_ne):
+    """Per-beam constants: ``(use, has_band, r_far, free_end, kappa, w_free)``.
+
+    MODEL.md edge cases: r < μ → invalid, skipped; no echo or r ≥ R_max → no
+    occupied band, free-only update to R_max with weight ``w_ne`` (or skip);
+    r − ε ≤ μ → no free region (free_end ≤ μ disables it, no division).
+    """
+    if echo and r < rmax:
+        if r < mu:
+            return False, False, 0.0, 0.0, 0.0, 0.0
+        # r >= mu >= 0 here; r == 0 only when mu == 0, where kappa is capped at 1.
+        kappa = 1.0 if r <= r_ref else r_ref / r
+        return True, True, r + eps, r - eps, kappa, 1.0
+    if free_mode == 0:
+        return False, False, 0.0, 0.0, 0.0, 0.0
+    return True, False, rmax, rmax, 0.0, w_ne
+
+
+#: Up to this tan(Ψ/2) the bearing uses an odd Taylor series of atan (13th
+#: order, error < 2e-9 rad at the bound) instead of libm's atan2, which is
+#: the costliest call per cell; wider beams fall back to atan2.
+ATAN_SERIES_MAX = 0.25
+
+
+@cached_njit
+def _atan_ratio(y, x, tan_half):
+    """atan2(y, x) for x > 0 and |y/x| <= tan_half."""
+    if tan_half > ATAN_SERIES_MAX:
+        return math.atan2(y, x)
+    t = y / x
+    t2 = t * t
+    return t * (1.0 + t2 * (-1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (-1.0 / 7.0 + t2 * (
+        1.0 / 9.0 + t2 * (-1.0 / 11.0 + t2 * (1.0 / 13.0)))))))
+
+
+@cached_njit
+def _row_span(dy, c, s, tan_half, r_far):
+    """Interval ``(lo, hi)`` of dx where a row at offset dy meets the sector (lo > hi: none).
+
+    The sector (half-angle < 90°) is convex: the disk of radius r_far and the
+    two half-planes through the apex bounding the cone, each linear in dx.
+    """
+    w2 = r_far * r_far - dy * dy
+    if w2 < 0.0:
+        return 1.0, -1.0
+    w = math.sqrt(w2)
+    lo = -w
+    hi = w
+    a1 = s + tan_half * c  # cross <= t * along  <=>  a1 * dx >= b1
+    b1 = dy * (c - tan_half * s)
+    a2 = s - tan_half * c  # -cross <= t * along  <=>  a2 * dx <= b2
+    b2 = dy * (c + tan_half * s)
+    if a1 > 0.0:
+        lo = max(lo, b1 / a1)
+    elif a1 < 0.0:
+        hi = min(hi, b1 / a1)
+    elif b1 > 0.0:
+        return 1.0, -1.0
+    if a2 > 0.0:
+        hi = min(hi, b2 / a2)
+    elif a2 < 0.0:
+        lo = max(lo, b2 / a2)
+    elif b2 < 0.0:
+        return 1.0, -1.0
+    return lo, hi
+
+
+@cached_njit
+def _cell_phi(dx, dy, c, s, r, has_band, r_far, free_end, kappa, w_free, half, tan_half,
+              eps, mu, m_max):
+    """Φ_o, Φ_e of one cell centre at offset (dx, dy) from the transducer (eqs. (1)–(3))."""
+    d2 = dx * dx + dy * dy
+    if d2 > r_far * r_far or d2 < mu * mu or d2 < DELTA_MIN * DELTA_MIN:
+        return 0.0, 0.0
+    along = dx * c + dy * s
+    if along <= 0.0:
+        return 0.0, 0.0
+    cross = dy * c - dx * s
+    # Cheap pre-test with a margin, the exact test is on φ below.
+    if abs(cross) > along * tan_half * 1.000001 + 1e-12:
+        return 0.0, 0.0
+    phi = _atan_ratio(cross, along, tan_half)
+    if abs(phi) > half:
+        return 0.0, 0.0
+    q = phi / half
+    an = 1.0 - q * q  # eq. (3): A_n = 1 - (2φ/Ψ)^2
+    delta = math.sqrt(d2)
+    if has_band and abs(delta - r) <= eps:
+        u = (delta - r) / eps
+        po = kappa * (1.0 - u * u) * an  # eq. (2) corrected: κ(r)(1 - ((δ-r)/ε)^2)
+        return min(max(po, 0.0), m_max), 0.0
+    if delta <= free_end and free_end > mu:
+        v = (delta - mu) / (free_end - mu)
+        pe = w_free * (1.0 - v * v) * an  # eq. (1) corrected: 1 - ((δ-μ)/(r-ε-μ))^2
+        return 0.0, min(max(pe, 0.0), m_max)
+    return 0.0, 0.0
+
+
+@cached_njit
+def _bayes_cell(lo, obs, i, j, po, pe, lo_min, lo_max):
+    """Log-odds update l += logit(P_s) - l0, l0 = 0, clamped (OctoMap)."""
+    # logit(½ + ½x) = log((1 + x)/(1 − x)), x = Φ_o − Φ_e; float32 log is
+    # accurate enough for a float32 grid and about twice as fast as double.
+    x = min(max(po - pe, 2.0 * P_EPS - 1.0), 1.0 - 2.0 * P_EPS)
+    inc = math.log(np.float32((1.0 + x) / (1.0 - x)))
+    v = lo[i, j] + inc
+    lo[i, j] = min(max(v, lo_min), lo_max)
+    obs[i, j] = True
+
+
+@cached_njit
+def _ds_cell(m, kk, obs, i, j, so, se):
+    """Dempster's rule, MODEL.md eqs. (11)–(12) corrected, grid G with sensor S, in place.
+
+    The unnormalised masses are divided by their own sum, which equals 1 − K
+    when both inputs sum to 1 and also removes float32 drift. Where that
+    normaliser is below ``K_FLOOR`` (total conflict) the update is skipped:
+    the cell keeps its masses and K is still recorded.
+    """
+    go = float(m[i, j, 0])
+    ge = float(m[i, j, 1])
+    gu = float(m[i, j, 2])
+    # Evidence may sum to 1 + 1e-6 (float32 rounding, CellEvidence tolerance).
+    su = max(1.0 - so - se, 0.0)
+    k = go * se + ge * so
+    kk[i, j] += k
+    obs[i, j] = True
+    no = go * so + go * su + gu * so
+    ne = ge * se + ge * su + gu * se
+    nu = gu * su
+    tot = no + ne + nu
+    if tot < K_FLOOR:
+        return
+    m[i, j, 0] = no / tot
+    m[i, j, 1] = ne / tot
+    m[i, j, 2] = nu / tot
+
+
+# Sparse-evidence kernels live here, next to the per-cell updates they call:
+# numba's cache is invalidated per source file, so a cached caller in another
+# file could keep a stale inlined copy of a changed callee.
+
+
+@cached_njit
+def _bayes_cells_kernel(lo, obs, index, phi_o, phi_e, lo_min, lo_max):
+    cols = lo.shape[1]
+    for k in range(index.shape[0]):
+        i = index[k] // cols
+        j = index[k] - i * cols
+        _bayes_cell(lo, obs, i, j, float(phi_o[k]), float(phi_e[k]), lo_min, lo_max)
+
+
+@cached_njit
+def _ds_cells_kernel(m, kk, obs, index, phi_o, phi_e):
+    cols = m.shape[1]
+    for k in range(index.shape[0]):
+        i = index[k] // cols
+        j = index[k] - i * cols
+        _ds_cell(m, kk, obs, i, j, float(phi_o[k]), float(phi_e[k]))
+
+
+@cached_njit
+def _beam_kernel(xs, ys, th, r, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
+                 ox, oy, res, r0, c0, out_o, out_e):
+    """Fill one beam's window with Φ_o, Φ_e (used by :func:`sonar_evidence`)."""
+    use, has_band, r_far, free_end, kappa, w_free = _beam_setup(
+        r, echo, eps, mu, rmax, r_ref, free_mode, w_ne
+    )
+    if not use:
+        return
+    c = math.cos(th)
+    s = math.sin(th)
+    tan_half = math.tan(half)
+    h, w = out_o.shape
+    for a in range(h):
+        dy = oy + (r0 + a + 0.5) * res - ys
+        for b in range(w):
+            dx = ox + (c0 + b + 0.5) * res - xs
+            po, pe = _cell_phi(dx, dy, c, s, r, has_band, r_far, free_end, kappa, w_free,
+                               half, tan_half, eps, mu, m_max)
+            out_o[a, b] = po
+            out_e[a, b] = pe
+
+
+@cached_njit
+def _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
+                 ox, oy, res, rows, cols,
+                 do_bayes, lo, lo_obs, lo_min, lo_max,
+                 do_ds, masses, conflict, ds_obs):
+    """Apply a whole scan, beam after beam, to a Bayes and/or a DS grid in one pass.
+
+    Returns the number of cell evidences applied (per grid).
+    """
+    n_upd = 0
+    tan_half = math.tan(half)
+    for n in range(ranges.shape[0]):
+        xs = poses[n, 0]
+        ys = poses[n, 1]
+        th = poses[n, 2]
+        r = ranges[n]
+        use, has_band, r_far, free_end, kappa, w_free = _beam_setup(
+            r, echo[n], eps, mu, rmax, r_ref, free_mode, w_ne
+        )
+        if not use:
+            continue
+        br0, br1, bc0, bc1 = _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols)
+        c = math.cos(th)
+        s = math.sin(th)
+        for i in range(br0, br1 + 1):
+            dy = oy + (i + 0.5) * res - ys
+            lo_dx, hi_dx = _row_span(dy, c, s, tan_half, r_far)
+            if lo_dx > hi_dx:
+                continue
+            # One cell of margin: the exact per-cell test below decides.
+            j0 = max(math.floor((xs + lo_dx - ox) / res - 0.5) - 1.0, float(bc0))
+            j1 = min(math.ceil((xs + hi_dx - ox) / res - 0.5) + 1.0, float(bc1))
+            for j in range(int(j0), int(j1) + 1):
+                dx = ox + (j + 0.5) * res - xs
+                po, pe = _cell_phi(dx, dy, c, s, r, has_band, r_far, free_end, kappa, w_free,
+                                   half, tan_half, eps, mu, m_max)
+                if po == 0.0 and pe == 0.0:
+                    continue
+                # Round to float32 first so the scan path and the CellEvidence
+                # path (float32 by contract) give bit-identical grids.
+                po = float(np.float32(po))
+                pe = float(np.float32(pe))
+                n_upd += 1
+                if do_bayes:
+                    _bayes_cell(lo, lo_obs, i, j, po, pe, lo_min, lo_max)
+                if do_ds:
+                    _ds_cell(masses, conflict, ds_obs, i, j, po, pe)
+    return n_upd
+
+
+# --------------------------------------------------------------------------- Python API
+
+
+def _check_reading(r: float, name: str = "range") -> float:
+    r = float(r)
+    if not math.isfinite(r) or r < 0.0:
+        raise ValueError(f"sonar {name} must be finite and >= 0, got {r!r}")
+    return r
+
+
+def sonar_evidence(
+    model: SonarModel, pose, r: float, no_echo: bool, spec: GridSpec
+) -> BeamEvidence:
+    """Evidence of one sonar reading over its footprint (MODEL.md eqs. (1)–(3), corrected).
+
+    Φ_e = F_s·A_n and Φ_o = O_s·A_n, each clipped to [0, m_max], with
+    F_s = 1 − ((δ − μ)/(r − ε − μ))² on [μ, r − ε] (eq. (1) corrected),
+    O_s = κ(r)(1 − ((δ − r)/ε)²) on [r − ε, r + ε] with κ = min(1, r_ref/r)
+    (eq. (2) corrected) and A_n = 1 − (2φ/Ψ)² for |φ| ≤ Ψ/2 (eq. (3)).
+    Evidence is evaluated at cell centres.
+
+    Edge cases (MODEL.md):
+
+    - r < μ (echo reading): invalid, skipped (empty window).
+    - r − ε ≤ μ: no free region, only the occupied band.
+    - ``no_echo`` or r ≥ R_max: no occupied band; with ``model.no_echo ==
+      "free"`` a free-only update out to R_max (F_s with r − ε replaced by
+      R_max) scaled by ``no_echo_weight``, with "skip" an empty window. The
+      value of ``r`` is not used then (it may be anything, even NaN).
+    - δ < μ, and the transducer's own cell centre (δ = 0): untouched.
+    - ε below the grid resolution is widened to one cell (departure:
+      MODEL.md asks for ε ≥ one cell; we clamp instead of refusing).
+
+    Parameters
+    ----------
+    model : SonarModel
+        Sensor parameters.
+    pose : array_like, shape (3,)
+        Transducer ``(x, y, θ)``, world frame. May lie off the grid: the beam
+        is clipped to the grid, never wrapped.
+    r : float
+        Range reading, metres.
+    no_echo : bool
+        The reading got no echo.
+    spec : GridSpec
+        Grid geometry.
+
+    Returns
+    -------
+    BeamEvidence
+        Window of the grid covering the beam's bounding box.
+
+    Raises
+    ------
+    ValueError
+        If ``pose`` is not three finite numbers, or an echo reading's ``r`` is
+        NaN, infinite or negative.
+    """
+    p = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"sonar pose must be three finite numbers (x, y, theta), got {pose!r}")
+    no_echo = bool(no_echo)
+    r = 0.0 if no_echo else _check_reading(r)
+    half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne = model._params(spec)
+    echo = not no_echo
+    use, _, r_far, *_ = _beam_setup(r, echo, eps, mu, rmax, r_ref, free_mode, w_ne)
+    empty = np.zeros((0, 0), np.float32)
+    if not use:
+        return BeamEvidence(0, 0, empty, empty.copy())
+    ox, oy = spec.origin
+    rows, cols = spec.shape
+    r0, r1, c0, c1 = _beam_bbox(p[0], p[1], p[2], r_far, half, ox, oy, spec.resolution,
+                                rows, cols)
+    if r0 > r1:
+        return BeamEvidence(0, 0, empty, empty.copy())
+    out_o = np.zeros((r1 - r0 + 1, c1 - c0 + 1), np.float32)
+    out_e = np.zeros_like(out_o)
+    _beam_kernel(p[0], p[1], p[2], r, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
+                 ox, oy, spec.resolution, r0, c0, out_o, out_e)
+    return BeamEvidence(int(r0), int(c0), out_o, out_e)
+
+
+def sonar_evidence_dense(
+    model: SonarModel, pose, r: float, no_echo: bool, spec: GridSpec
+) -> tuple[np.ndarray, np.ndarray]:
+    """Evaluate the same model with numpy over the whole grid (the reference).
+
+    A straightforward vectorized transcription of MODEL.md eqs. (1)–(3),
+    independent of the numba kernels; used by the tests as a second
+    computation and by ``benchmarks/bench_fusion.py`` as the speed reference.
+    Same edge-case rules as :func:`sonar_evidence`.
+
+    Returns
+    -------
+    phi_o, phi_e : (H, W) float32
+    """
+    p = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"sonar pose must be three finite numbers (x, y, theta), got {pose!r}")
+    no_echo = bool(no_echo)
+    r = 0.0 if no_echo else _check_reading(r)
+    half = 0.5 * model.aperture
+    eps = model.epsilon_for(spec)
+    mu, rmax = model.min_range, model.max_range
+    zero = np.zeros(spec.shape, np.float32)
+    echo = (not no_echo) and r < rmax
+    if echo and r < mu:
+        return zero, zero.copy()
+    if not echo and model.no_echo == "skip":
+        return zero, zero.copy()
+    xc, yc = spec.cell_centres()
+    dx = xc - p[0]
+    dy = yc - p[1]
+    delta = np.hypot(dx, dy)
+    phi = np.arctan2(dy, dx) - p[2]
+    phi = (phi + np.pi) % (2 * np.pi) - np.pi
+    an = np.where(np.abs(phi) <= half, 1.0 - (phi / half) ** 2, 0.0)
+    valid = (delta >= mu) & (delta >= DELTA_MIN) & (an > 0)
+    if echo:
+        kappa = 1.0 if r <= model.r_ref else model.r_ref / r
+        band = valid & (np.abs(delta - r) <= eps)
+        o = kappa * (1.0 - ((delta - r) / eps) ** 2) * an
+        phi_o = np.where(band, np.clip(o, 0.0, model.m_max), 0.0)
+        free_end, w = r - eps, 1.0
+    else:
+        band = np.zeros(spec.shape, bool)
+        phi_o = np.zeros(spec.shape)
+        free_end, w = rmax, model.no_echo_weight
+    if free_end > mu:
+        free = valid & ~band & (delta <= free_end)
+        f = w * (1.0 - ((delta - mu) / (free_end - mu)) ** 2) * an
+        phi_e = np.where(free, np.clip(f, 0.0, model.m_max), 0.0)
+    else:
+        phi_e = np.zeros(spec.shape)
+    return phi_o.astype(np.float32), phi_e.astype(np.float32)
+
+
+def _scan_arrays(scan: SonarScan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return validated ``(poses, ranges, echo)``; no-echo readings' ranges are ignored."""
+    if not isinstance(scan, SonarScan):
+        raise ValueError(f"expected a SonarScan, got {type(scan).__name__}")
+    echo = ~np.asarray(scan.no_echo, dtype=bool)
+    ranges = np.where(echo, scan.ranges, 0.0).astype(np.float64)
+    bad = echo & ~(np.isfinite(ranges) & (ranges >= 0.0))
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"sonar range {i} is {scan.ranges[i]!r}: ranges must be finite and >= 0 "
+            "(flag a missing echo with no_echo instead)"
+        )
+    return np.ascontiguousarray(scan.poses, dtype=np.float64), ranges, echo
+
+
+def apply_scan(
+    scan: SonarScan,
+    model: SonarModel | None,
+    spec: GridSpec,
+    *,
+    bayes=None,
+    ds=None,
+) -> int:
+    """Apply one scan to a :class:`~fusion.BayesGrid` and/or a :class:`~fusion.DSGrid`.
+
+    One pass over each beam's footprint computes the evidence once and feeds
+    both grids (used by :class:`~fusion.Mapper`). The whole scan is validated
+    before any grid changes. ``model=None`` uses :meth:`SonarModel.from_scan`.
+
+    Returns
+    -------
+    int
+        Number of (cell, beam) evidences applied to each grid.
+    """
+    if model is None:
+        model = SonarModel.from_scan(scan)
+    poses, ranges, echo = _scan_arrays(scan)
+    half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne = model._params(spec)
+    for g in (bayes, ds):
+        if g is not None and g.spec != spec:
+            raise ValueError(f"grid spec {g.spec} differs from {spec}")
+    if bayes is not None:
+        lo, lo_obs, lo_min, lo_max = bayes.log_odds, bayes._observed, bayes.lo_min, bayes.lo_max
+    else:
+        lo, lo_obs, lo_min, lo_max = _E2, _B2, 0.0, 0.0
+    if ds is not None:
+        masses, conflict, ds_obs = ds.masses, ds.conflict, ds._observed
+    else:
+        masses, conflict, ds_obs = _E3, _E2, _B2
+    ox, oy = spec.origin
+    rows, cols = spec.shape
+    return int(
+        _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
+                     ox, oy, spec.resolution, rows, cols,
+                     bayes is not None, lo, lo_obs, lo_min, lo_max,
+                     ds is not None, masses, conflict, ds_obs)
+    )
+
+
+# Placeholders of the right dtype/ndim for a grid that is not updated (one
+# compiled signature serves every call).
+_E2 = np.zeros((0, 0), np.float32)
+_E3 = np.zeros((0, 0, 3), np.float32)
+_B2 = np.zeros((0, 0), np.bool_)

@@ -1,0 +1,612 @@
+"""SIFT stereo front end: landmarks from a rectified pair, and their grid evidence.
+
+The paper gives no maths for this part; ``shared/MODEL.md`` (section "SIFT
+stereo to grid evidence") is the reference and is followed here:
+
+1. Detect and describe with ``cv2.SIFT_create`` on both images (grayscale).
+2. Match left to right with a brute-force L2 ``knnMatch`` (k = 2) and Lowe's
+   ratio test.
+3. Gate each match by the epipolar row difference ``|v_L - v_R|``, the
+   disparity bounds ``d_min <= d <= d_max`` (``d = u_L - u_R``), the depth
+   ``Z <= z_max`` and the world height band ``z_lo <= z_w <= z_hi`` (features a
+   ground robot can hit).
+4. Triangulate with the rectified pinhole model, ``Z = f_x b / d``,
+   ``X = (u_L - c_x) Z / f_x``, ``Y = (v - c_y) Z / f_y`` (the disparity is
+   measured along x, so depth uses ``f_x``), and propagate pixel noise through
+   the triangulation Jacobian, which gives ``σ_Z = Z² σ_d / (f b)`` along the
+   optical axis, as MODEL.md states.
+5. Rotate points and covariances into the world with the left camera's
+   world-from-camera pose (OpenCV optical frame: x right, y down, z forward).
+
+:func:`landmark_evidence` then turns a frame's landmarks into
+:class:`~fusion.types.CellEvidence`: occupied evidence over each landmark's
+2-D Gaussian footprint (truncated at ``footprint_sigmas``), weaker free
+evidence along the 2-D ray from the camera to the landmark minus
+``free_stop_sigmas`` along-ray standard deviations; at most one hit per cell
+per frame and hits win over free (OctoMap's rule), because the features of one
+surface are not independent measurements.
+
+Only OpenCV and numpy are used; nothing here imports ``mujoco`` or ``sim``.
+``cv2.setNumThreads`` is left to the caller.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .types import CellEvidence, GridSpec, Landmarks, StereoFrame
+
+__all__ = ["StereoConfig", "detect_landmarks", "landmark_evidence", "landmarks_from_frame"]
+
+# Tolerance on the orthonormality of a pose's rotation block. Poses built from
+# float64 trigonometry are orthonormal to ~1e-15; anything worse than this is
+# a wrong input (e.g. a scaled or transposed matrix), not round-off.
+_ROTATION_TOL = 1e-6
+# Regulariser added to the diagonal of each 2-D covariance (m²) before
+# inversion, so that a user-supplied degenerate (zero or rank-1) covariance
+# still gives a finite Mahalanobis distance; 1e-12 m² is (1 µm)², far below
+# any grid resolution.
+_COV_JITTER = 1e-12
+
+
+@dataclass(frozen=True)
+class StereoConfig:
+    """Settings of the SIFT stereo front end and of its grid evidence.
+
+    Parameters
+    ----------
+    ratio : float, default 0.75
+        Lowe's ratio test: keep a match if its distance is below ``ratio``
+        times the second-best distance. In (0, 1].
+    max_row_diff : float, default 1.0
+        Largest epipolar row difference ``|v_L - v_R|`` of a match, pixels
+        (the pair is rectified, so true matches lie on the same row).
+    d_min, d_max : float, default 1.0, 200.0
+        Disparity bounds, pixels, ``0 < d_min < d_max``. ``d_min`` also bounds
+        the depth from above (``Z <= f b / d_min``) and keeps ``Z`` finite.
+    z_max : float, default 5.0
+        Largest depth along the optical axis kept, metres (the sonar's range
+        by default: beyond it the depth error ``σ_Z`` grows as ``Z²``).
+    z_lo, z_hi : float, default 0.05, 1.0
+        World height band, metres: only features with ``z_lo <= z <= z_hi``
+        are obstacles for a ground robot (the floor and the ceiling are not).
+        Infinite bounds are allowed.
+    sigma_d : float, default 0.5
+        Disparity noise σ_d, pixels (MODEL.md: ``σ_Z = Z² σ_d / (f b)``).
+    sigma_px : float, default 0.5
+        Keypoint position noise σ_u = σ_v of the left image, pixels (the
+        lateral and vertical uncertainty of a landmark).
+    w_occupied : float, default 0.7
+        Peak occupied evidence Φ_o of a landmark's footprint.
+    w_free : float, default 0.3
+        Free evidence Φ_e along a landmark's ray (weaker than a hit: one
+        missed feature in front of a surface is weak evidence of free space).
+    m_max : float, default 0.98
+        Cap on any evidence value, in (0, 1).
+    n_features : int, default 500
+        Cap on SIFT keypoints per image (``cv2.SIFT_create(nfeatures=...)``);
+        0 means no cap. The descriptor computation dominates the cost, so the
+        cap bounds the time per frame.
+    contrast_threshold : float, default 0.04
+        SIFT's ``contrastThreshold`` (OpenCV's default).
+    footprint_sigmas : float, default 3.0
+        The Gaussian footprint is truncated at this Mahalanobis distance.
+    free_stop_sigmas : float, default 2.0
+        The free ray stops this many along-ray standard deviations before
+        the landmark.
+    parallel : bool, default True
+        Run SIFT on the left image in a worker thread while the calling
+        thread does the right one (same result, less wall time).
+
+    Raises
+    ------
+    ValueError
+        If a setting is out of range; the message names it.
+    """
+
+    ratio: float = 0.75
+    max_row_diff: float = 1.0
+    d_min: float = 1.0
+    d_max: float = 200.0
+    z_max: float = 5.0
+    z_lo: float = 0.05
+    z_hi: float = 1.0
+    sigma_d: float = 0.5
+    sigma_px: float = 0.5
+    w_occupied: float = 0.7
+    w_free: float = 0.3
+    m_max: float = 0.98
+    n_features: int = 500
+    contrast_threshold: float = 0.04
+    footprint_sigmas: float = 3.0
+    free_stop_sigmas: float = 2.0
+    parallel: bool = True
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> float:
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"StereoConfig.{name} must be finite and > 0, got {value!r}")
+            return value
+
+        if not 0 < self.ratio <= 1:
+            raise ValueError(f"StereoConfig.ratio must be in (0, 1], got {self.ratio!r}")
+        for name in (
+            "max_row_diff",
+            "d_min",
+            "d_max",
+            "z_max",
+            "sigma_d",
+            "sigma_px",
+            "contrast_threshold",
+            "footprint_sigmas",
+        ):
+            positive(name)
+        if not self.d_max > self.d_min:
+            raise ValueError(
+                f"StereoConfig needs d_min < d_max, got d_min={self.d_min}, d_max={self.d_max}"
+            )
+        if math.isnan(self.z_lo) or math.isnan(self.z_hi) or not self.z_lo < self.z_hi:
+            raise ValueError(
+                f"StereoConfig needs z_lo < z_hi (height band), got {self.z_lo}, {self.z_hi}"
+            )
+        if not 0 < self.m_max < 1:
+            raise ValueError(f"StereoConfig.m_max must be in (0, 1), got {self.m_max!r}")
+        if not 0 < self.w_occupied <= self.m_max:
+            raise ValueError(
+                f"StereoConfig.w_occupied must be in (0, m_max={self.m_max}], "
+                f"got {self.w_occupied!r}"
+            )
+        if not 0 <= self.w_free <= self.m_max:
+            raise ValueError(
+                f"StereoConfig.w_free must be in [0, m_max={self.m_max}], got {self.w_free!r}"
+            )
+        if not (math.isfinite(self.free_stop_sigmas) and self.free_stop_sigmas >= 0):
+            raise ValueError(
+                f"StereoConfig.free_stop_sigmas must be finite and >= 0, "
+                f"got {self.free_stop_sigmas!r}"
+            )
+        if int(self.n_features) != self.n_features or self.n_features < 0:
+            raise ValueError(
+                f"StereoConfig.n_features must be a non-negative integer, got {self.n_features!r}"
+            )
+        object.__setattr__(self, "n_features", int(self.n_features))
+
+
+_DEFAULT = StereoConfig()
+
+
+@functools.lru_cache(maxsize=8)
+def _sift(n_features: int, contrast_threshold: float, side: int = 0) -> cv2.SIFT:
+    # Creating a SIFT object allocates its tables; do it once per setting per
+    # process. One object per image side, so the two concurrent
+    # detectAndCompute calls never share an object.
+    return cv2.SIFT_create(nfeatures=n_features, contrastThreshold=contrast_threshold)
+
+
+_POOL: tuple[int, ThreadPoolExecutor] | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    # One worker thread, created lazily and again after a fork (a forked child
+    # inherits the executor object but not its thread).
+    global _POOL
+    if _POOL is None or _POOL[0] != os.getpid():
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="sift"))
+    return _POOL[1]
+
+
+def _detect_pair(gl: np.ndarray, gr: np.ndarray, cfg: StereoConfig):
+    """SIFT keypoints and descriptors of both images, concurrently if configured."""
+    sift_l = _sift(cfg.n_features, float(cfg.contrast_threshold), 0)
+    sift_r = _sift(cfg.n_features, float(cfg.contrast_threshold), 1)
+    if not cfg.parallel:
+        return sift_l.detectAndCompute(gl, None), sift_r.detectAndCompute(gr, None)
+    # OpenCV releases the GIL, and SIFT's own parallel loops leave cores idle
+    # (octave set-up, keypoint filtering), so the two images overlap well:
+    # about 0.7x the sequential time on 2 cores (benchmarks/bench_stereo.py).
+    # SIFT is deterministic, so the result does not depend on this.
+    future = _pool().submit(sift_l.detectAndCompute, gl, None)
+    right = sift_r.detectAndCompute(gr, None)
+    return future.result(), right
+
+
+@functools.lru_cache(maxsize=1)
+def _matcher() -> cv2.BFMatcher:
+    return cv2.BFMatcher(cv2.NORM_L2, crossCheck=False)
+
+
+def _gray(img, name: str) -> np.ndarray:
+    arr = np.asarray(img)
+    if arr.dtype != np.uint8:
+        raise ValueError(f"{name} image must be uint8, got dtype {arr.dtype}")
+    if arr.ndim == 3 and arr.shape[2] == 1:
+        arr = arr[:, :, 0]
+    if arr.ndim == 3 and arr.shape[2] == 3:
+        return cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_RGB2GRAY)
+    if arr.ndim == 2:
+        return np.ascontiguousarray(arr)
+    raise ValueError(f"{name} image must be (H, W) grayscale or (H, W, 3) RGB, got {arr.shape}")
+
+
+def _check_pose(pose, name: str = "left_pose") -> np.ndarray:
+    T = np.asarray(pose, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"{name} must be a finite 4x4 transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if (
+        not np.allclose(R.T @ R, np.eye(3), atol=_ROTATION_TOL)
+        or np.linalg.det(R) <= 0
+        or not np.allclose(T[3], (0.0, 0.0, 0.0, 1.0))
+    ):
+        raise ValueError(
+            f"{name} must be a rigid transform (orthonormal rotation, last row 0 0 0 1)"
+        )
+    return T
+
+
+def detect_landmarks(
+    left,
+    right,
+    intrinsics,
+    baseline: float,
+    left_pose,
+    config: StereoConfig | None = None,
+    *,
+    time: float = 0.0,
+) -> Landmarks:
+    """Triangulate SIFT matches of a rectified stereo pair into world landmarks.
+
+    Implements the SIFT section of MODEL.md: Lowe's ratio test, gates on the
+    epipolar row difference, the disparity bounds, ``Z <= z_max`` and the world
+    height band, then ``Z = f_x b / d``, ``X = (u_L - c_x) Z / f_x``,
+    ``Y = (v_L - c_y) Z / f_y``. Departure: MODEL.md writes one focal length
+    ``f``; with ``f_x != f_y`` depth uses ``f_x`` (disparity is horizontal)
+    and ``Y`` uses ``f_y``.
+
+    Parameters
+    ----------
+    left, right : (H, W, 3) or (H, W) uint8
+        Rectified RGB or grayscale images of the left and right cameras;
+        the right camera sits at ``+baseline`` along the left camera's x axis.
+    intrinsics : sequence of 4 float
+        ``(fx, fy, cx, cy)`` in pixels, shared by both cameras.
+    baseline : float
+        Distance between the optical centres, metres (> 0).
+    left_pose : (4, 4) array_like
+        World-from-camera transform of the left camera, OpenCV optical frame
+        (x right, y down, z forward).
+    config : StereoConfig, optional
+        Settings; defaults to ``StereoConfig()``.
+    time : float, keyword-only
+        Timestamp copied to the result.
+
+    Returns
+    -------
+    Landmarks
+        World points, world covariances and the left camera centre. The
+        covariance propagates ``diag(σ_px², σ_px², σ_d²)`` on ``(u_L, v_L, d)``
+        through the triangulation Jacobian, so the optical-axis standard
+        deviation is ``σ_Z = Z² σ_d / (f_x b)`` (MODEL.md), then is rotated
+        into the world (``R Σ Rᵀ``). ``Landmarks.empty(camera=...)`` if no
+        keypoint or no match survives: that is not an error.
+
+    Raises
+    ------
+    ValueError
+        If the images differ in size or are not uint8 grayscale/RGB, if the
+        intrinsics or baseline are not positive and finite, or if
+        ``left_pose`` is not a rigid 4×4 transform.
+
+    Notes
+    -----
+    The SIFT detectors (one per image side) are created once per
+    ``(n_features, contrast_threshold)`` and process and cached; with
+    ``config.parallel`` the left image is processed in one module-level
+    worker thread. ``cv2.setNumThreads`` is the caller's business.
+    """
+    cfg = _DEFAULT if config is None else config
+    left_a = np.asarray(left)
+    right_a = np.asarray(right)
+    if left_a.shape[:2] != right_a.shape[:2]:
+        raise ValueError(
+            f"stereo images differ in size: left {left_a.shape}, right {right_a.shape}"
+        )
+    gl = _gray(left_a, "left")
+    gr = _gray(right_a, "right")
+    try:
+        fx, fy, cx, cy = (float(v) for v in intrinsics)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"intrinsics must be four numbers (fx, fy, cx, cy), got {intrinsics!r}"
+        ) from exc
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+        raise ValueError(f"intrinsics need finite fx, fy > 0 and finite cx, cy, got {intrinsics!r}")
+    b = float(baseline)
+    if not (math.isfinite(b) and b > 0):
+        raise ValueError(f"baseline must be finite and > 0, got {baseline!r}")
+    T = _check_pose(left_pose)
+    R, t = T[:3, :3], T[:3, 3]
+    empty = Landmarks.empty(camera=t.copy(), time=time)
+
+    (kl, dl), (kr, dr) = _detect_pair(gl, gr, cfg)
+    if dl is None or len(kl) == 0 or dr is None or len(kr) < 2:
+        # Nothing to match (the ratio test needs a second-best candidate).
+        return empty
+    pairs = _matcher().knnMatch(dl, dr, k=2)
+    qi, ti = [], []
+    for pair in pairs:
+        if len(pair) == 2 and pair[0].distance < cfg.ratio * pair[1].distance:
+            qi.append(pair[0].queryIdx)
+            ti.append(pair[0].trainIdx)
+    if not qi:
+        return empty
+    pl = np.array([kl[i].pt for i in qi], dtype=np.float64)
+    pr = np.array([kr[i].pt for i in ti], dtype=np.float64)
+    ul, vl = pl[:, 0], pl[:, 1]
+    d = ul - pr[:, 0]
+    keep = (np.abs(vl - pr[:, 1]) <= cfg.max_row_diff) & (d >= cfg.d_min) & (d <= cfg.d_max)
+    ul, vl, d = ul[keep], vl[keep], d[keep]
+    # d >= d_min > 0 here, so the division is safe.
+    fb = fx * b
+    Z = fb / d
+    X = (ul - cx) * Z / fx
+    Y = (vl - cy) * Z / fy
+    pc = np.stack([X, Y, Z], axis=1)
+    pw = pc @ R.T + t
+    keep = (Z <= cfg.z_max) & (pw[:, 2] >= cfg.z_lo) & (pw[:, 2] <= cfg.z_hi)
+    if not np.any(keep):
+        return empty
+    pc, pw, d = pc[keep], pw[keep], d[keep]
+    X, Y, Z = pc.T
+
+    # Jacobian of (X, Y, Z) with respect to (u_L, v_L, d).
+    n = Z.shape[0]
+    J = np.zeros((n, 3, 3))
+    J[:, 0, 0] = Z / fx
+    J[:, 0, 2] = -X / d
+    J[:, 1, 1] = Z / fy
+    J[:, 1, 2] = -Y / d
+    J[:, 2, 2] = -Z / d  # = -Z²/(f_x b): σ_Z = Z² σ_d / (f_x b)
+    s_in = np.array([cfg.sigma_px**2, cfg.sigma_px**2, cfg.sigma_d**2])
+    cov_c = np.einsum("nij,j,nkj->nik", J, s_in, J)
+    cov_w = np.einsum("ij,njk,lk->nil", R, cov_c, R)
+    # Symmetrise away round-off so downstream Cholesky/inverse see exact symmetry.
+    cov_w = 0.5 * (cov_w + np.swapaxes(cov_w, 1, 2))
+    return Landmarks(pw, cov_w, t.copy(), time)
+
+
+def landmarks_from_frame(frame: StereoFrame, config: StereoConfig | None = None) -> Landmarks:
+    """:func:`detect_landmarks` on a :class:`~fusion.types.StereoFrame`.
+
+    Parameters
+    ----------
+    frame : StereoFrame
+        The rectified pair, its intrinsics, baseline, left pose and time
+        (``right_pose`` is implied by the baseline and not used).
+    config : StereoConfig, optional
+        Settings; defaults to ``StereoConfig()``.
+
+    Returns
+    -------
+    Landmarks
+        As :func:`detect_landmarks`, stamped with ``frame.time``.
+    """
+    return detect_landmarks(
+        frame.left,
+        frame.right,
+        frame.intrinsics,
+        frame.baseline,
+        frame.left_pose,
+        config,
+        time=frame.time,
+    )
+
+
+def _expand(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For variable-length runs: owner of each element and its position in its run."""
+    counts = np.maximum(counts, 0).astype(np.int64)
+    owner = np.repeat(np.arange(counts.shape[0]), counts)
+    starts = np.cumsum(counts) - counts
+    pos = np.arange(owner.shape[0], dtype=np.int64) - starts[owner]
+    return owner, pos
+
+
+def _max_per_cell(idx: np.ndarray, val: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reduce to unique sorted cell indices, keeping the largest value of each (max, not sum)."""
+    if idx.size == 0:
+        return idx, val
+    order = np.argsort(idx, kind="stable")
+    idx_s = idx[order]
+    val_s = val[order]
+    first = np.flatnonzero(np.concatenate(([True], idx_s[1:] != idx_s[:-1])))
+    return idx_s[first], np.maximum.reduceat(val_s, first)
+
+
+def _footprints(
+    p: np.ndarray, cov: np.ndarray, spec: GridSpec, cfg: StereoConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Occupied evidence of every landmark's truncated 2-D Gaussian footprint.
+
+    Returns flat cell indices (may repeat across landmarks) and values.
+    """
+    res = spec.resolution
+    ox, oy = spec.origin
+    rows, cols = spec.shape
+    k = cfg.footprint_sigmas
+    sxx = cov[:, 0, 0] + _COV_JITTER
+    syy = cov[:, 1, 1] + _COV_JITTER
+    sxy = cov[:, 0, 1]
+    # Clamped so that a non-positive-definite input cannot divide by zero.
+    det = np.maximum(sxx * syy - sxy * sxy, _COV_JITTER**2)
+    # Precision matrix [[a, b], [b, c]].
+    a, bb, c = syy / det, -sxy / det, sxx / det
+    px, py = p[:, 0], p[:, 1]
+
+    # Rows whose y-range meets the ellipse's y-extent ±k·σ_y, clipped to the grid.
+    hy = k * np.sqrt(syy)
+    r0 = np.maximum(np.floor((py - hy - oy) / res), 0).astype(np.int64)
+    r1 = np.minimum(np.floor((py + hy - oy) / res), rows - 1).astype(np.int64)
+    lm, rpos = _expand(r1 - r0 + 1)
+    if lm.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.float64)
+    r = r0[lm] + rpos
+    # Within the row's y-interval [ylo, yhi], the ellipse's x-range is inside
+    # [min x_c - max hw, max x_c + max hw]: x_c(y) (the centre line) is linear
+    # in y and the half-width hw(y) peaks at the y nearest to the landmark.
+    ylo = oy + r * res
+    yhi = ylo + res
+    slope = sxy[lm] / syy[lm]
+    xc_lo = px[lm] + slope * (ylo - py[lm])
+    xc_hi = px[lm] + slope * (yhi - py[lm])
+    ystar = np.clip(py[lm], ylo, yhi)
+    cond_x = np.maximum(sxx[lm] - sxy[lm] * slope, 0.0)  # conditional variance of x given y
+    frac = np.maximum(k * k - (ystar - py[lm]) ** 2 / syy[lm], 0.0)
+    hw = np.sqrt(cond_x * frac)
+    xmin = np.minimum(xc_lo, xc_hi) - hw
+    xmax = np.maximum(xc_lo, xc_hi) + hw
+    c0 = np.maximum(np.floor((xmin - ox) / res), 0).astype(np.int64)
+    c1 = np.minimum(np.floor((xmax - ox) / res), cols - 1).astype(np.int64)
+    seg, cpos = _expand(c1 - c0 + 1)
+    if seg.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.float64)
+    cc = c0[seg] + cpos
+    rr = r[seg]
+    li = lm[seg]
+    # The Gaussian is evaluated at the cell's point nearest (Euclidean) to the
+    # landmark, so the landmark's own cell always gets the peak weight even
+    # when the footprint is narrower than a cell (lateral σ is millimetres).
+    xl = ox + cc * res
+    yl = oy + rr * res
+    dx = px[li] - np.clip(px[li], xl, xl + res)
+    dy = py[li] - np.clip(py[li], yl, yl + res)
+    m2 = a[li] * dx * dx + 2.0 * bb[li] * dx * dy + c[li] * dy * dy
+    inside = m2 <= k * k
+    val = cfg.w_occupied * np.exp(-0.5 * m2[inside])
+    return rr[inside] * cols + cc[inside], val
+
+
+def _free_rays(
+    cam: np.ndarray, p: np.ndarray, cov: np.ndarray, spec: GridSpec, cfg: StereoConfig
+) -> np.ndarray:
+    """Flat indices of the cells the 2-D rays camera → (landmark − stop) pass through."""
+    res = spec.resolution
+    ox, oy = spec.origin
+    rows, cols = spec.shape
+    v = p[:, :2] - cam[None, :2]
+    length = np.hypot(v[:, 0], v[:, 1])
+    ok = length > 0
+    u = np.zeros_like(v)
+    u[ok] = v[ok] / length[ok, None]
+    # Along-ray standard deviation of the landmark's 2-D position: sqrt(uᵀ Σ u).
+    var_along = (
+        u[:, 0] ** 2 * cov[:, 0, 0]
+        + 2 * u[:, 0] * u[:, 1] * cov[:, 0, 1]
+        + u[:, 1] ** 2 * cov[:, 1, 1]
+    )
+    stop = length - cfg.free_stop_sigmas * np.sqrt(np.maximum(var_along, 0.0))
+    stop = np.where(ok, stop, 0.0)
+    # Clip each segment s in [0, stop] to the grid's box (Liang-Barsky), so the
+    # work is bounded by the grid even for a camera or landmark far off it.
+    xmin, xmax, ymin, ymax = spec.extent
+    s0 = np.zeros_like(stop)
+    s1 = stop.copy()
+    for k, lo, hi in ((0, xmin, xmax), (1, ymin, ymax)):
+        uk = u[:, k]
+        moving = uk != 0
+        safe = np.where(moving, uk, 1.0)
+        ta = (lo - cam[k]) / safe
+        tb = (hi - cam[k]) / safe
+        s0 = np.where(moving, np.maximum(s0, np.minimum(ta, tb)), s0)
+        s1 = np.where(moving, np.minimum(s1, np.maximum(ta, tb)), s1)
+        # A ray parallel to this axis and outside the slab misses the grid.
+        s1 = np.where(~moving & ((cam[k] < lo) | (cam[k] >= hi)), -1.0, s1)
+    span = s1 - s0
+    # Sample every third of a cell (both ends included): a ray crosses at most
+    # one cell boundary per sample, so it can only skip a cell it clips at a
+    # corner by under res/3.
+    step = res / 3.0
+    n = np.where(
+        (span >= 0) & (stop > 0), np.floor(np.maximum(span, 0.0) / step).astype(np.int64) + 2, 0
+    )
+    owner, pos = _expand(n)
+    if owner.size == 0:
+        return np.zeros(0, np.int64)
+    s = np.minimum(s0[owner] + pos * step, s1[owner])
+    x = cam[0] + s * u[owner, 0]
+    y = cam[1] + s * u[owner, 1]
+    col = np.floor((x - ox) / res).astype(np.int64)
+    row = np.floor((y - oy) / res).astype(np.int64)
+    on = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    return np.unique(row[on] * cols + col[on])
+
+
+def landmark_evidence(
+    lm: Landmarks, spec: GridSpec, config: StereoConfig | None = None
+) -> CellEvidence:
+    """Occupied and free grid evidence of one frame's landmarks (MODEL.md, SIFT section).
+
+    Each landmark gives occupied evidence ``Φ_o = w_occupied · exp(-½ m²)``
+    over its 2-D footprint, ``m`` the Mahalanobis distance under the (x, y)
+    block of its world covariance, truncated at ``m <= footprint_sigmas``;
+    and free evidence ``Φ_e = w_free`` on the cells of the 2-D ray from the
+    camera centre to the landmark, stopped ``free_stop_sigmas`` along-ray
+    standard deviations short of it. The landmarks' heights are not used
+    here: :func:`detect_landmarks` already applied the height band.
+
+    Parameters
+    ----------
+    lm : Landmarks
+        One frame's landmarks (world frame) and camera centre.
+    spec : GridSpec
+        The grid the evidence is for.
+    config : StereoConfig, optional
+        Weights, cap and truncation; defaults to ``StereoConfig()``.
+
+    Returns
+    -------
+    CellEvidence
+        Unique flat indices in increasing order. Rules: at most one hit per
+        cell per frame (the largest footprint value over the landmarks, not
+        a sum, since the features of one surface are not independent); a
+        cell with occupied evidence gets no free evidence from the same
+        frame (hits win, as in OctoMap); values clipped to ``[0, m_max]``
+        and ``Φ_o + Φ_e <= 1`` (each cell carries one of the two); cells off
+        the grid are dropped, never wrapped.
+
+    Notes
+    -----
+    Departure (discretisation, not stated in MODEL.md): the Gaussian is
+    evaluated at the point of each cell nearest to the landmark, not at the
+    cell centre, so a footprint narrower than a cell (lateral σ is a few
+    millimetres at 1 m) still marks the landmark's own cell at the peak
+    weight. Work is proportional to the footprints' areas and the rays'
+    lengths, not to the grid.
+    """
+    cfg = _DEFAULT if config is None else config
+    if len(lm) == 0:
+        return CellEvidence.empty()
+    p = lm.points
+    cov = lm.cov[:, :2, :2]
+    if np.any(cov[:, 0, 0] < 0) or np.any(cov[:, 1, 1] < 0):
+        raise ValueError("Landmarks.cov has negative variances (not a covariance)")
+    occ_idx, occ_val = _max_per_cell(*_footprints(p, cov, spec, cfg))
+    free_idx = _free_rays(lm.camera, p, cov, spec, cfg) if cfg.w_free > 0 else np.zeros(0, np.int64)
+    # Hits win over free within one frame.
+    free_idx = free_idx[~np.isin(free_idx, occ_idx, assume_unique=True)]
+    index = np.concatenate([occ_idx, free_idx])
+    phi_o = np.concatenate([np.clip(occ_val, 0.0, cfg.m_max), np.zeros(free_idx.size)])
+    phi_e = np.concatenate(
+        [np.zeros(occ_idx.size), np.full(free_idx.size, min(cfg.w_free, cfg.m_max))]
+    )
+    order = np.argsort(index, kind="stable")
+    return CellEvidence(
+        index[order], phi_o[order].astype(np.float32), phi_e[order].astype(np.float32)
+    )

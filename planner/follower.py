@@ -1,0 +1,179 @@
+"""Pure-pursuit path follower for a differential-drive (unicycle) robot, pure numpy."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FollowerConfig", "PathFollower"]
+
+
+@dataclass(frozen=True)
+class FollowerConfig:
+    """Settings of :class:`PathFollower`.
+
+    Parameters
+    ----------
+    lookahead : float, default 0.5
+        Pure-pursuit look-ahead distance along the path, metres (> 0).
+    max_v : float, default 0.5
+        Linear speed limit, m/s (> 0).
+    max_omega : float, default 1.5
+        Turn-rate limit, rad/s (> 0).
+    goal_tolerance : float, default 0.15
+        The goal is reached within this distance, metres (> 0).
+    slow_radius : float, default 0.6
+        Within this distance of the goal the speed falls linearly (≥ 0).
+    min_v : float, default 0.05
+        Floor on the speed while moving forward, so the goal is always reached.
+    turn_in_place : float, default 1.0
+        Heading error (rad) above which the robot turns on the spot (v = 0).
+    k_turn : float, default 2.0
+        Gain of the turn-in-place rate, 1/s.
+    """
+
+    lookahead: float = 0.5
+    max_v: float = 0.5
+    max_omega: float = 1.5
+    goal_tolerance: float = 0.15
+    slow_radius: float = 0.6
+    min_v: float = 0.05
+    turn_in_place: float = 1.0
+    k_turn: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("lookahead", "max_v", "max_omega", "goal_tolerance", "k_turn"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"FollowerConfig.{name} must be finite and > 0, got {v!r}")
+        if not (np.isfinite(self.slow_radius) and self.slow_radius >= 0):
+            raise ValueError(f"FollowerConfig.slow_radius must be >= 0, got {self.slow_radius!r}")
+        if not (0 <= self.min_v <= self.max_v):
+            raise ValueError(f"FollowerConfig.min_v must be in [0, max_v], got {self.min_v!r}")
+        if not (0 < self.turn_in_place <= math.pi):
+            raise ValueError(
+                f"FollowerConfig.turn_in_place must be in (0, pi], got {self.turn_in_place}"
+            )
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class PathFollower:
+    """Pure pursuit: steer on the circle through the robot and a look-ahead point on the path.
+
+    Parameters
+    ----------
+    path : (N, 2) array_like
+        World waypoints, metres (N ≥ 1).
+    config : FollowerConfig, optional
+
+    Notes
+    -----
+    Progress along the path only moves forward (the projection is searched from
+    the last one on), so a path that doubles back is followed in order. The
+    curvature is ``κ = 2 sin α / L`` with α the bearing of the look-ahead point
+    in the robot frame and L its distance; v is capped so |v κ| ≤ max_omega,
+    and falls off within ``slow_radius`` of the goal. If |α| exceeds
+    ``turn_in_place`` the robot rotates on the spot.
+    """
+
+    def __init__(self, path, config: FollowerConfig | None = None):
+        self.config = FollowerConfig() if config is None else config
+        if not isinstance(self.config, FollowerConfig):
+            raise ValueError(f"config must be a FollowerConfig, got {type(self.config).__name__}")
+        self.reset(path)
+
+    def reset(self, path) -> None:
+        """Follow a new path from its beginning."""
+        p = np.asarray(path, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 1:
+            raise ValueError(f"path must have shape (N, 2) with N >= 1, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError("path contains NaN or infinite values")
+        if p.shape[0] == 1:
+            p = np.vstack([p, p])
+        self.path = p
+        seg = np.diff(p, axis=0)
+        self._seg = seg
+        self._len = np.hypot(seg[:, 0], seg[:, 1])
+        self._cum = np.concatenate([[0.0], np.cumsum(self._len)])
+        self._s = 0.0  # arc length of the current projection
+        self.reached = False
+
+    @property
+    def goal(self) -> np.ndarray:
+        """The path's last point."""
+        return self.path[-1]
+
+    def _project(self, x: float, y: float) -> float:
+        # Nearest point on the path at or ahead of the last projection, within
+        # a window of a few look-aheads so a loop in the path is not skipped.
+        cfg = self.config
+        s_max = self._s + 3.0 * cfg.lookahead + 1e-9
+        i0 = int(np.searchsorted(self._cum, self._s, side="right") - 1)
+        i0 = min(max(i0, 0), len(self._len) - 1)
+        best_d, best_s = math.inf, self._s
+        for i in range(i0, len(self._len)):
+            if self._cum[i] > s_max:
+                break
+            a = self.path[i]
+            L = self._len[i]
+            if L > 0:
+                t = ((x - a[0]) * self._seg[i, 0] + (y - a[1]) * self._seg[i, 1]) / (L * L)
+                t = min(max(t, 0.0), 1.0)
+            else:
+                t = 0.0
+            s = self._cum[i] + t * L
+            if s < self._s:
+                s, t = self._s, (self._s - self._cum[i]) / L if L > 0 else 0.0
+            px, py = a[0] + t * self._seg[i, 0], a[1] + t * self._seg[i, 1]
+            d = math.hypot(x - px, y - py)
+            if d < best_d:
+                best_d, best_s = d, s
+        return best_s
+
+    def _point_at(self, s: float) -> tuple[float, float]:
+        s = min(max(s, 0.0), self._cum[-1])
+        i = int(np.searchsorted(self._cum, s, side="right") - 1)
+        i = min(max(i, 0), len(self._len) - 1)
+        L = self._len[i]
+        t = (s - self._cum[i]) / L if L > 0 else 0.0
+        a = self.path[i]
+        return a[0] + t * self._seg[i, 0], a[1] + t * self._seg[i, 1]
+
+    def command(self, pose) -> tuple[float, float]:
+        """``(v, omega)`` for the robot at ``pose = (x, y, θ)``; ``(0, 0)`` once reached."""
+        q = np.asarray(pose, dtype=np.float64).reshape(-1)
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"pose must be a finite (x, y, theta), got {pose!r}")
+        x, y, th = (float(v) for v in q)
+        cfg = self.config
+        gx, gy = float(self.goal[0]), float(self.goal[1])
+        d_goal = math.hypot(gx - x, gy - y)
+        if self.reached or d_goal <= cfg.goal_tolerance:
+            self.reached = True
+            return 0.0, 0.0
+        self._s = self._project(x, y)
+        if self._cum[-1] - self._s <= cfg.lookahead or d_goal <= cfg.lookahead:
+            tx, ty = gx, gy
+        else:
+            tx, ty = self._point_at(self._s + cfg.lookahead)
+        dx, dy = tx - x, ty - y
+        dist = math.hypot(dx, dy)
+        alpha = _wrap(math.atan2(dy, dx) - th)
+        if abs(alpha) > cfg.turn_in_place:
+            omega = max(-cfg.max_omega, min(cfg.max_omega, cfg.k_turn * alpha))
+            return 0.0, omega
+        kappa = 2.0 * math.sin(alpha) / max(dist, 1e-9)
+        v = cfg.max_v
+        if cfg.slow_radius > 0:
+            v *= min(1.0, d_goal / cfg.slow_radius)
+        v = max(v, cfg.min_v)
+        if abs(kappa) > 0:
+            v = min(v, cfg.max_omega / abs(kappa))
+        omega = max(-cfg.max_omega, min(cfg.max_omega, v * kappa))
+        return float(v), float(omega)

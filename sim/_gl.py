@@ -1,0 +1,139 @@
+"""Headless OpenGL set-up for MuJoCo's offscreen renderer.
+
+MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, so
+:func:`configure_gl` must run before that import; ``sim/__init__.py`` calls it
+first thing. No GL context is ever opened here: a context opened in a parent
+process deadlocks forked workers, so :class:`sim.World` opens one lazily, on
+its first ``stereo()`` call, through :func:`check_gl`.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+__all__ = ["GLUnavailableError", "check_gl", "configure_gl"]
+
+#: Backends tried, in order, when neither MUJOCO_GL nor a display is set.
+HEADLESS_BACKENDS = ("egl", "osmesa")
+
+#: What to install when no backend works (Debian/Ubuntu package names).
+INSTALL_HINT = (
+    "install the Mesa EGL packages (apt-get install libegl1 libgl1-mesa-dri) "
+    "or OSMesa (apt-get install libosmesa6), or set MUJOCO_GL to a working backend"
+)
+
+
+class GLUnavailableError(RuntimeError):
+    """No OpenGL context could be created for offscreen rendering."""
+
+
+def configure_gl() -> str | None:
+    """Choose a headless GL backend before ``mujoco`` is imported.
+
+    Leaves a user's ``MUJOCO_GL`` alone. With no ``MUJOCO_GL`` and no display
+    (Linux without ``DISPLAY``/``WAYLAND_DISPLAY``), sets ``MUJOCO_GL=egl``,
+    or ``osmesa`` when libEGL is not installed but libOSMesa is.
+
+    Returns
+    -------
+    str or None
+        The backend now in ``MUJOCO_GL`` (None: MuJoCo picks, e.g. GLFW on a desktop).
+    """
+    if "MUJOCO_GL" in os.environ:
+        return os.environ["MUJOCO_GL"]
+    headless = sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )
+    if headless:
+        # Fall back at configure time: once PyOpenGL is bound to a platform it
+        # cannot switch in the same process. If mujoco is already imported,
+        # check_gl repairs its choice before the first context is made.
+        chosen = next((b for b in HEADLESS_BACKENDS if _library_present(b)), HEADLESS_BACKENDS[0])
+        os.environ["MUJOCO_GL"] = chosen
+        # PyOpenGL must agree with MuJoCo on the platform.
+        os.environ.setdefault("PYOPENGL_PLATFORM", chosen)
+    return os.environ.get("MUJOCO_GL")
+
+
+def _library_present(backend: str) -> bool:
+    """Whether the shared library behind ``backend`` can be found."""
+    import ctypes.util
+
+    return ctypes.util.find_library({"egl": "EGL", "osmesa": "OSMesa"}[backend]) is not None
+
+
+def _try_context(backend: str) -> str | None:
+    """Make and free a 1×1 context with ``backend``; the error text, or None on success."""
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        elif backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        else:
+            from mujoco.glfw import GLContext
+        ctx = GLContext(1, 1)
+        ctx.make_current()
+        ctx.free()
+    except Exception as exc:  # every GL binding raises its own types
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def _repair_late_import() -> None:
+    """Point MuJoCo's renderer at the headless backend if ``mujoco`` was imported before ``sim``.
+
+    MuJoCo picks its GL backend when it is imported; with ``MUJOCO_GL`` unset it
+    picks GLFW, which needs a display. :func:`configure_gl` has by then chosen a
+    headless backend, so swap MuJoCo's context class for that backend's.
+    """
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # older layout: nothing to repair
+        return
+    if getattr(gl_context, "_MUJOCO_GL", None) != "":
+        return  # the user (or configure_gl, in time) chose a backend
+    backend = os.environ.get("MUJOCO_GL", "").lower()
+    if backend not in HEADLESS_BACKENDS:
+        return
+    platform = os.environ.get("PYOPENGL_PLATFORM", backend)
+    if "OpenGL" in sys.modules and platform != backend:
+        raise GLUnavailableError(
+            f"mujoco was imported before sim and PyOpenGL is bound to {platform!r}: "
+            f"import sim first, or set MUJOCO_GL={backend} before starting Python"
+        )
+    os.environ["PYOPENGL_PLATFORM"] = backend
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    else:
+        from mujoco.osmesa import GLContext
+    gl_context.GLContext = GLContext
+    gl_context._MUJOCO_GL = backend
+
+
+_checked: str | None = None
+
+
+def check_gl() -> str:
+    """Make sure an offscreen GL context can be created; return the backend used.
+
+    Tries the backend in ``MUJOCO_GL`` (default ``egl``) once per process.
+
+    Raises
+    ------
+    GLUnavailableError
+        Naming the system packages to install.
+    """
+    global _checked
+    if _checked is not None:
+        return _checked
+    _repair_late_import()
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    err = _try_context(backend)
+    if err is None:
+        _checked = backend
+        return backend
+    raise GLUnavailableError(
+        f"no OpenGL context for offscreen rendering (MUJOCO_GL={backend}: {err}); "
+        f"{INSTALL_HINT}; with OSMesa installed, run with MUJOCO_GL=osmesa"
+    )

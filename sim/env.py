@@ -1,0 +1,797 @@
+"""Gymnasium environment: navigate an office while mapping it with sonar and SIFT stereo.
+
+The env composes the parts instead of inheriting from them (dm_control's
+Physics/Task split, Gymnasium-Robotics' ``PointMaze`` style):
+
+- a :class:`sim.World` (the MuJoCo scene, robot, sonar ring and stereo pair),
+  built in :meth:`OfficeNavEnv.reset`, never in ``__init__``, and reused while
+  the scene does not change (``World.reset``);
+- a :class:`fusion.Mapper` on the ground truth's :class:`fusion.GridSpec`,
+  fed every step with the *same* sonar scan and the *same* landmarks for both
+  the Bayes and the Dempster-Shafer grids, so the two methods are compared on
+  identical data whichever one the agent sees;
+- :mod:`planner` for the autopilot (:class:`sim.PotentialFieldPolicy`).
+
+No OpenGL context is opened before the first camera frame: the World's
+renderer is created lazily by ``World.stereo()``, which this module only calls
+from ``reset``/``step``/``render``. A vector env that forks its workers
+(``AsyncVectorEnv``'s default on Linux) therefore never inherits a GL context.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from scipy import ndimage
+
+import fusion
+from fusion import GridSpec, Landmarks
+
+from .world import World, WorldConfig, make_world
+
+__all__ = ["OfficeNavEnv"]
+
+#: Number of transducers in the Pioneer-style sonar ring (issue 2).
+N_SONARS = 16
+#: Bound on |x|, |y| and on goal offsets, metres. Finite bounds keep
+#: ``check_env`` quiet; no office scene is a kilometre across.
+POSE_BOUND = 1000.0
+#: Extra clearance (m) on top of the robot radius when *drawing* start and
+#: goal poses, so a drawn pose is never grazing a wall.
+SAMPLE_MARGIN = 0.10
+#: Value of crop cells that fall off the map: "unknown" for both methods
+#: (P = ½, BetP of the vacuous mass = ½).
+UNKNOWN = 0.5
+#: Pixels per map cell in ``render()`` (top-down view).
+RENDER_PX_PER_M = 40.0
+
+_FUSION = ("bayes", "ds")
+_OPTION_KEYS = frozenset({"start", "goal"})
+
+
+def _wrap(theta: float) -> float:
+    """Wrap an angle to [-π, π)."""
+    return float((theta + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+def _check_number(name: str, value: Any, *, low: float | None = None, strict: bool = False,
+                  high: float | None = None) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number, got {value!r}") from exc
+    if not math.isfinite(out):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if low is not None and (out <= low if strict else out < low):
+        raise ValueError(f"{name} must be {'>' if strict else '>='} {low}, got {value!r}")
+    if high is not None and out > high:
+        raise ValueError(f"{name} must be <= {high}, got {value!r}")
+    return out
+
+
+def _check_int(name: str, value: Any, *, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < low:
+        raise ValueError(f"{name} must be >= {low}, got {value!r}")
+    return int(value)
+
+
+class OfficeNavEnv(gym.Env):
+    r"""Drive a Pioneer-like robot to a goal in an office while mapping it with sonar and stereo.
+
+    ## Description
+
+    The robot (differential drive, a ring of 16 sonars, a stereo camera pair;
+    see ``docs/world.md``) starts somewhere in an office and must reach a goal
+    point without touching anything. Every step it builds occupancy maps of
+    what it has sensed: one sonar scan and, every ``stereo_every`` steps, one
+    set of SIFT stereo landmarks go into **both** a Bayes grid and a
+    Dempster-Shafer grid (``fusion.Mapper``), so the two fusion methods of the
+    paper are always compared on identical measurements. ``fusion`` chooses
+    which of the two fused maps the agent observes (and the autopilot plans
+    on); map quality of both against the ground truth is reported in ``info``.
+    ``sim.PotentialFieldPolicy`` is an autopilot (potential-field planning on
+    the current map + a path follower): running it is the paper's pipeline
+    end to end.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``, scaled to the robot's speed limits from
+    ``WorldConfig``; values outside [-1, 1] are clipped.
+
+    | Num | Action                         | Min | Max | Unit after scaling              |
+    |-----|--------------------------------|-----|-----|---------------------------------|
+    | 0   | linear velocity command v      | -1  | 1   | m/s, × ``max_linear_speed``     |
+    | 1   | angular velocity command ω     | -1  | 1   | rad/s, × ``max_angular_speed``  |
+
+    Each action is held for ``control_dt`` seconds of simulated time.
+
+    ## Observation Space
+
+    A ``Dict``:
+
+    | Key       | Shape                    | Dtype   | Meaning                                                        |
+    |-----------|--------------------------|---------|----------------------------------------------------------------|
+    | "sonar"   | (16,)                    | float32 | ranges in [0, R_max] m; no echo reads R_max                    |
+    | "pose"    | (3,)                     | float32 | true robot pose (x, y, θ), world frame, θ in [-π, π]           |
+    | "goal"    | (2,)                     | float32 | goal in the robot frame (x forward, y left), metres            |
+    | "map"     | (map_size, map_size)     | float32 | egocentric crop of the selected fused map, values in [0, 1]    |
+    | "left"    | (H, W, 3)                | uint8   | left camera image (only with ``camera_obs=True``)              |
+    | "right"   | (H, W, 3)                | uint8   | right camera image (only with ``camera_obs=True``)             |
+
+    The map crop is P(occupied) of the Bayes fused map (``fusion="bayes"``)
+    or the pignistic probability BetP(o) of the DS fused map (``fusion="ds"``),
+    ½ where nothing is known and off the map. It is **rotated with the
+    robot**: ``map[i, j]`` is the map at the robot-frame point
+    ``((j - c)·res, (i - c)·res)``, ``c = (map_size - 1)/2``, ``res =
+    map_resolution`` (columns run forward, rows to the left; row 0 is the
+    robot's right, so draw it with ``origin="lower"`` to see the robot facing
+    right). Bilinear interpolation.
+
+    ## Rewards
+
+    ``reward = progress + goal_bonus + collision + time``, each part returned
+    in ``info["reward_parts"]``:
+
+    - ``progress``: ``progress_weight × (d_prev − d)``, the decrease of the
+      Euclidean distance to the goal during the step (m);
+    - ``goal_bonus``: ``goal_reward`` on the step the goal is reached;
+    - ``collision``: ``−collision_penalty`` on the step the robot touches an
+      obstacle;
+    - ``time``: ``−time_penalty`` every step.
+
+    ## Starting State
+
+    ``reset(seed=s)`` seeds ``self.np_random``; from it come the start pose
+    and goal (drawn uniformly from the ground truth's free cells eroded by
+    ``robot_radius`` + 0.1 m, the goal in the same connected component as the
+    start and at least ``min_goal_distance`` away where possible, so it is
+    reachable), the sensor-noise seed and, for ``scene="random"``, a new
+    layout seed. ``options={"start": (x, y, θ), "goal": (x, y)}`` fixes either
+    or both; ``"default"`` for either takes the scene's own
+    (``World.default_start`` / ``World.default_goal``). A given start or goal
+    within ``robot_radius`` of an obstacle or off the map is a ``ValueError``.
+    The maps start empty (unknown); the first scan (and stereo frame, with
+    ``use_sift``) is taken at reset.
+
+    ## Episode End
+
+    ``terminated`` when the goal is reached (distance ≤ ``goal_tolerance``,
+    ``info["success"]``) or the robot collides (``info["collision"]``).
+    ``truncated`` is left to the ``TimeLimit`` wrapper (``max_episode_steps``
+    set at registration: 500 for both ids). Map metrics
+    (``info["metrics"]``) come every ``metrics_every`` steps, on the
+    terminating step and on the step the TimeLimit will truncate.
+
+    ## Arguments
+
+    | Argument            | Default      | Meaning                                                                 |
+    |---------------------|--------------|-------------------------------------------------------------------------|
+    | ``scene``           | ``"office"`` | ``"office"``, ``"random"`` (new layout each reset) or an MJCF path      |
+    | ``fusion``          | ``"bayes"``  | map observed and planned on: ``"bayes"`` or ``"ds"``                    |
+    | ``use_sift``        | ``True``     | feed SIFT stereo landmarks into both maps                               |
+    | ``stereo_every``    | ``1``        | a stereo frame every k ≥ 1 steps (with ``use_sift``)                    |
+    | ``camera_obs``      | ``False``    | add "left"/"right" images (rendered every step) to the observation      |
+    | ``map_size``        | ``64``       | side of the egocentric crop, cells (≥ 2)                                |
+    | ``map_resolution``  | ``0.1``      | cell size of the maps and of the crop, metres                           |
+    | ``range_sigma_rel`` | ``None``     | sonar range noise σ/r; None keeps ``world_config``'s value              |
+    | ``dropout_prob``    | ``None``     | probability a sonar reading drops out; None keeps ``world_config``'s    |
+    | ``specular_prob``   | ``None``     | probability of a specular miss; None keeps ``world_config``'s           |
+    | ``world_config``    | ``None``     | a ``sim.WorldConfig`` (None: defaults)                                  |
+    | ``control_dt``      | ``0.1``      | simulated seconds per step                                              |
+    | ``metrics_every``   | ``50``       | map metrics in ``info`` every n ≥ 1 steps                               |
+    | ``goal_tolerance``  | ``0.3``      | success radius around the goal, metres                                  |
+    | ``robot_radius``    | ``0.3``      | clearance of start/goal and the autopilot's inflation, metres (the      |
+    |                     |              | chassis' circumscribed radius: 0.30 m)                                  |
+    | ``min_goal_distance``| ``2.0``     | drawn goals at least this far from the start where possible, metres     |
+    | ``t_o``             | ``0.6``      | threshold T_o of the Bayes fusion rule (eq. 4)                          |
+    | ``progress_weight`` | ``1.0``      | reward per metre of progress                                            |
+    | ``goal_reward``     | ``10.0``     | bonus on reaching the goal                                              |
+    | ``collision_penalty``| ``10.0``    | penalty on collision                                                    |
+    | ``time_penalty``    | ``0.01``     | cost per step                                                           |
+    | ``render_mode``     | ``None``     | ``None`` or ``"rgb_array"``                                             |
+
+    ## Version History
+
+    - v0: initial version (sonarsift 0.1.0).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scene: str = "office",
+        *,
+        fusion: str = "bayes",
+        use_sift: bool = True,
+        stereo_every: int = 1,
+        camera_obs: bool = False,
+        map_size: int = 64,
+        map_resolution: float = 0.1,
+        range_sigma_rel: float | None = None,
+        dropout_prob: float | None = None,
+        specular_prob: float | None = None,
+        world_config: WorldConfig | None = None,
+        control_dt: float = 0.1,
+        metrics_every: int = 50,
+        goal_tolerance: float = 0.3,
+        robot_radius: float = 0.3,
+        min_goal_distance: float = 2.0,
+        t_o: float = 0.6,
+        progress_weight: float = 1.0,
+        goal_reward: float = 10.0,
+        collision_penalty: float = 10.0,
+        time_penalty: float = 0.01,
+        render_mode: str | None = None,
+    ) -> None:
+        if not isinstance(scene, str) and not hasattr(scene, "__fspath__"):
+            raise ValueError(f"scene must be 'office', 'random' or an MJCF path, got {scene!r}")
+        if fusion not in _FUSION:
+            raise ValueError(f"fusion must be 'bayes' or 'ds', got {fusion!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if world_config is None:
+            world_config = WorldConfig()
+        elif not isinstance(world_config, WorldConfig):
+            raise ValueError(
+                f"world_config must be a sim.WorldConfig or None, got {type(world_config).__name__}"
+            )
+        noise = {}
+        for name, value in (("range_sigma_rel", range_sigma_rel), ("dropout_prob", dropout_prob),
+                            ("specular_prob", specular_prob)):
+            if value is not None:
+                noise[name] = _check_number(name, value, low=0.0,
+                                            high=None if name == "range_sigma_rel" else 1.0)
+        # WorldConfig checks the values again in its own __post_init__.
+        self._config = dataclasses.replace(world_config, **noise) if noise else world_config
+
+        self._scene = str(scene)
+        self._fusion = fusion
+        self._use_sift = bool(use_sift)
+        self._stereo_every = _check_int("stereo_every", stereo_every, low=1)
+        self._camera_obs = bool(camera_obs)
+        self._map_size = _check_int("map_size", map_size, low=2)
+        self._res = _check_number("map_resolution", map_resolution, low=0.0, strict=True)
+        self._control_dt = _check_number("control_dt", control_dt, low=0.0, strict=True)
+        self._metrics_every = _check_int("metrics_every", metrics_every, low=1)
+        self._goal_tol = _check_number("goal_tolerance", goal_tolerance, low=0.0, strict=True)
+        self._robot_radius = _check_number("robot_radius", robot_radius, low=0.0)
+        self._min_goal_distance = _check_number("min_goal_distance", min_goal_distance, low=0.0)
+        self._t_o = _check_number("t_o", t_o, low=0.5, strict=True, high=1.0)
+        self._w_progress = _check_number("progress_weight", progress_weight)
+        self._goal_reward = _check_number("goal_reward", goal_reward)
+        self._collision_penalty = _check_number("collision_penalty", collision_penalty)
+        self._time_penalty = _check_number("time_penalty", time_penalty)
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self._control_dt))}
+
+        cfg = self._config
+        self._v_max = float(cfg.max_linear_speed)
+        self._w_max = float(cfg.max_angular_speed)
+        self._r_max = float(cfg.sonar_max_range)
+        self._sonar_model = fusion_sonar_model(cfg)
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        obs_spaces: dict[str, spaces.Space] = {
+            "sonar": spaces.Box(0.0, self._r_max, shape=(N_SONARS,), dtype=np.float32),
+            "pose": spaces.Box(
+                np.array([-POSE_BOUND, -POSE_BOUND, -math.pi], np.float32),
+                np.array([POSE_BOUND, POSE_BOUND, math.pi], np.float32),
+                dtype=np.float32,
+            ),
+            "goal": spaces.Box(-2 * POSE_BOUND, 2 * POSE_BOUND, shape=(2,), dtype=np.float32),
+            "map": spaces.Box(0.0, 1.0, shape=(self._map_size, self._map_size), dtype=np.float32),
+        }
+        if self._camera_obs:
+            shape = (int(cfg.camera_height), int(cfg.camera_width), 3)
+            obs_spaces["left"] = spaces.Box(0, 255, shape=shape, dtype=np.uint8)
+            obs_spaces["right"] = spaces.Box(0, 255, shape=shape, dtype=np.uint8)
+        self.observation_space = spaces.Dict(obs_spaces)
+
+        # Episode state; the World is built on the first reset (no MuJoCo
+        # model, and above all no GL context, in the constructor).
+        self._world: World | None = None
+        self._closed = False
+        self._truth: np.ndarray | None = None
+        self._spec: GridSpec | None = None
+        self._clearance: np.ndarray | None = None
+        self._labels: np.ndarray | None = None
+        self._mapper: fusion.Mapper | None = None
+        self._goal = np.zeros(2)
+        self._steps = 0
+        self._episode = 0
+        self._dist = 0.0
+        self._scan = None
+        self._frame = None
+        self._frame_step = -1
+        self._landmarks: list[Landmarks] = []
+        self._map_cache: tuple[int, np.ndarray] | None = None
+        #: Path the autopilot currently follows ((N, 2) world metres) or None;
+        #: drawn by ``render()``. Any policy may set it.
+        self.planned_path: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ API
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode; see the class docstring's *Starting State*."""
+        self._check_open()
+        super().reset(seed=seed)
+        options = {} if options is None else dict(options)
+        unknown = set(options) - _OPTION_KEYS
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: 'start', 'goal'")
+        world_seed = int(self.np_random.integers(2**31 - 1))
+        self._prepare_world(world_seed)
+        start, goal = self._task(options)
+        assert self._world is not None and self._spec is not None
+        self._world.reset(start)
+        self._goal = goal
+        self._mapper = fusion.Mapper(
+            self._spec, sonar_model=self._sonar_model, t_o=self._t_o
+        )
+        self._steps = 0
+        self._episode += 1
+        self._landmarks = []
+        self._frame = None
+        self._frame_step = -1
+        self._map_cache = None
+        self.planned_path = None
+        self._sense()
+        self._dist = self._goal_distance()
+        info = {"success": False, "collision": False, "distance": self._dist,
+                "start": np.asarray(start, np.float64), "goal": self._goal.copy()}
+        return self._observation(), info
+
+    def step(self, action):
+        """Apply one action for ``control_dt`` seconds, sense, map, and score."""
+        self._check_open()
+        if self._world is None:
+            raise RuntimeError("OfficeNavEnv.step() called before reset()")
+        a = self._check_action(action)
+        self._world.step(float(a[0]) * self._v_max, float(a[1]) * self._w_max,
+                         duration=self._control_dt)
+        self._steps += 1
+        self._sense()
+        collision = bool(self._world.collided())
+        dist = self._goal_distance()
+        success = dist <= self._goal_tol and not collision
+        parts = {
+            "progress": self._w_progress * (self._dist - dist),
+            "goal_bonus": self._goal_reward if success else 0.0,
+            "collision": -self._collision_penalty if collision else 0.0,
+            "time": -self._time_penalty,
+        }
+        self._dist = dist
+        reward = float(sum(parts.values()))
+        terminated = bool(success or collision)
+        info: dict[str, Any] = {
+            "success": bool(success),
+            "collision": collision,
+            "distance": dist,
+            "reward_parts": parts,
+            "landmarks": len(self._landmarks[-1]) if self._landmarks else 0,
+        }
+        limit = self.spec.max_episode_steps if self.spec is not None else None
+        last = terminated or (limit is not None and self._steps >= limit)
+        if last or self._steps % self._metrics_every == 0:
+            info["metrics"] = self.map_metrics()
+        return self._observation(), reward, terminated, False, info
+
+    def render(self):
+        """Top-down picture of the selected map with the robot, and the left camera view.
+
+        Returns
+        -------
+        (H, W, 3) uint8 or None
+            With ``render_mode="rgb_array"``: the map (dark = occupied),
+            the ground-truth outline (blue), the sonar cones and their echoes
+            (green / red), the landmarks of the last stereo frames (orange), the
+            planned path (magenta), the goal (cyan) and the robot (yellow), with
+            the left camera image beside it. ``None`` without a render mode.
+        """
+        self._check_open()
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._world is None:
+            raise RuntimeError("OfficeNavEnv.render() called before reset()")
+        return self._draw()
+
+    def close(self) -> None:
+        """Release the World and its renderer (GL context). Safe to call twice."""
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+        self._mapper = None
+        self._closed = True
+
+    # ------------------------------------------------------------ accessors
+
+    @property
+    def world(self) -> World | None:
+        """The current :class:`sim.World` (None before the first reset or after close)."""
+        return self._world
+
+    @property
+    def mapper(self) -> fusion.Mapper | None:
+        """The episode's :class:`fusion.Mapper` (both methods' grids)."""
+        return self._mapper
+
+    @property
+    def map_spec(self) -> GridSpec | None:
+        """Grid geometry of the maps and of the ground truth."""
+        return self._spec
+
+    @property
+    def ground_truth(self) -> np.ndarray | None:
+        """Ground-truth occupancy (bool, ``map_spec``'s shape)."""
+        return self._truth
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Goal (x, y), world frame, metres."""
+        return self._goal.copy()
+
+    @property
+    def fusion(self) -> str:
+        """Which fused map is observed and planned on: ``"bayes"`` or ``"ds"``."""
+        return self._fusion
+
+    @property
+    def speed_limits(self) -> tuple[float, float]:
+        """``(max_linear_speed m/s, max_angular_speed rad/s)`` that actions are scaled to."""
+        return self._v_max, self._w_max
+
+    @property
+    def episode(self) -> int:
+        """Number of resets so far (a policy uses it to notice a new episode)."""
+        return self._episode
+
+    @property
+    def robot_radius(self) -> float:
+        """Robot radius used for start/goal clearance, metres."""
+        return self._robot_radius
+
+    def pose(self) -> np.ndarray:
+        """True robot pose (x, y, θ), float64."""
+        if self._world is None:
+            raise RuntimeError("no world yet: call reset() first")
+        p = np.asarray(self._world.pose(), dtype=np.float64).copy()
+        p[2] = _wrap(p[2])
+        return p
+
+    def current_map(self) -> np.ndarray:
+        """The selected fused map over the whole grid, float32 in [0, 1] (read-only view).
+
+        P(occupied) of the Bayes fused map, or BetP(o) of the DS fused map.
+        Computed once per step and cached.
+        """
+        if self._mapper is None:
+            raise RuntimeError("no map yet: call reset() first")
+        if self._map_cache is None or self._map_cache[0] != self._steps:
+            if self._fusion == "bayes":
+                m = np.asarray(self._mapper.bayes_fused(), dtype=np.float32)
+            else:
+                masses, _ = self._mapper.ds_fused()
+                m = np.asarray(fusion.pignistic(masses), dtype=np.float32)
+            m = np.clip(m, 0.0, 1.0)
+            m.setflags(write=False)
+            self._map_cache = (self._steps, m)
+        return self._map_cache[1]
+
+    def map_metrics(self) -> dict[str, dict[str, float]]:
+        """Metrics of both methods' maps against the ground truth (``fusion.map_metrics``).
+
+        Returns
+        -------
+        dict
+            ``{name: metrics}`` for ``"bayes_sonar"``, ``"bayes_fused"``,
+            ``"ds_sonar"``, ``"ds_fused"`` (and ``"bayes_sift"``, ``"ds_sift"``
+            with ``use_sift``), each scored over the cells its sensors
+            observed; ``"ds_*"`` maps are BetP(o).
+        """
+        if self._mapper is None or self._truth is None:
+            raise RuntimeError("no map yet: call reset() first")
+        maps = self._mapper.maps()
+        free = ~self._truth
+        out: dict[str, dict[str, float]] = {}
+        sensors = ("sonar", "sift", "fused") if self._use_sift else ("sonar", "fused")
+        for sensors_name in sensors:
+            observed = self._mapper.observed(sensors_name)
+            for method in ("bayes", "ds"):
+                name = f"{method}_{sensors_name}"
+                metrics = fusion.map_metrics(maps[name], self._truth, observed, free_space=free)
+                out[name] = {k: float(v) for k, v in metrics.items()}
+        return out
+
+    # ------------------------------------------------------------- internals
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("OfficeNavEnv is closed; create a new env to keep going")
+
+    def _check_action(self, action) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be a numeric array of shape (2,), got {action!r}") from exc
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) (v, omega), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
+        return np.clip(a, -1.0, 1.0)
+
+    def _prepare_world(self, world_seed: int) -> None:
+        """Build (or reuse) the World, reseeding its sensor noise from ``world_seed``."""
+        fresh = self._world is None or self._scene == "random"
+        if not fresh and not _reseed_world(self._world, world_seed):
+            # The World offers no way to reseed its noise: rebuild it so the
+            # noise stream is a function of the reset seed (only when noisy).
+            fresh = _noisy(self._config)
+        if not fresh:
+            return
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+        self._world = make_world(self._scene, seed=world_seed, config=self._config)
+        if self._truth is None or self._scene == "random":
+            truth, spec = self._world.ground_truth(resolution=self._res)
+            self._truth = np.asarray(truth, dtype=bool)
+            self._spec = spec
+            # Clearance of every cell to the nearest obstacle, metres (cell centres).
+            self._clearance = ndimage.distance_transform_edt(~self._truth) * spec.resolution
+            ok = self._clearance > self._robot_radius
+            self._labels, _ = ndimage.label(ok, structure=np.ones((3, 3), bool))
+
+    def _check_point(self, name: str, xy) -> None:
+        assert self._spec is not None and self._clearance is not None
+        x, y = float(xy[0]), float(xy[1])
+        if not bool(self._spec.contains(x, y)):
+            xmin, xmax, ymin, ymax = self._spec.extent
+            raise ValueError(
+                f"{name} ({x:.3f}, {y:.3f}) is outside the map "
+                f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}]"
+            )
+        r, c = self._spec.world_to_cell(x, y)
+        clear = float(self._clearance[r, c])
+        if clear <= self._robot_radius:
+            where = "inside an obstacle" if self._truth[r, c] else (
+                f"{clear:.2f} m from an obstacle (robot_radius {self._robot_radius} m)")
+            raise ValueError(f"{name} ({x:.3f}, {y:.3f}) is {where}")
+
+    def _parse_options(self, options: Mapping[str, Any]):
+        assert self._world is not None
+        start = options.get("start")
+        goal = options.get("goal")
+        if isinstance(start, str):
+            if start != "default" or self._world.default_start is None:
+                raise ValueError(f"start {start!r}: only 'default' is known, and only for "
+                                 "scenes that define a start")
+            start = self._world.default_start
+        if isinstance(goal, str):
+            if goal != "default" or self._world.default_goal is None:
+                raise ValueError(f"goal {goal!r}: only 'default' is known, and only for "
+                                 "scenes that define a goal")
+            goal = self._world.default_goal
+        if start is not None:
+            s = np.asarray(start, dtype=np.float64).reshape(-1)
+            if s.shape != (3,) or not np.all(np.isfinite(s)):
+                raise ValueError(f"start must be (x, y, theta), finite, got {start!r}")
+            self._check_point("start", s)
+            start = np.array([s[0], s[1], _wrap(s[2])])
+        if goal is not None:
+            g = np.asarray(goal, dtype=np.float64).reshape(-1)
+            if g.shape != (2,) or not np.all(np.isfinite(g)):
+                raise ValueError(f"goal must be (x, y), finite, got {goal!r}")
+            self._check_point("goal", g)
+            goal = g
+        return start, goal
+
+    def _task(self, options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Start pose and goal: given in ``options`` or drawn from ``np_random``."""
+        assert self._spec is not None and self._labels is not None
+        start, goal = self._parse_options(options)
+        if start is not None and goal is not None:
+            return start, goal
+        spec, labels, rng = self._spec, self._labels, self.np_random
+        drawable = (self._clearance > self._robot_radius + SAMPLE_MARGIN) & (labels > 0)
+        if start is None:
+            pool = drawable
+            if goal is not None:
+                pool = pool & (labels == labels[spec.world_to_cell(goal[0], goal[1])])
+            else:
+                # A start needs somewhere to go: skip components too small for a goal.
+                sizes = np.bincount(labels[drawable], minlength=labels.max() + 1)
+                pool = pool & (sizes[labels] > 1)
+            cells = np.flatnonzero(pool)
+            if cells.size == 0:
+                raise ValueError("the scene has no free space wide enough for the robot")
+            r, c = np.unravel_index(cells[rng.integers(cells.size)], spec.shape)
+            x, y = spec.cell_to_world(r, c)
+            start = np.array([float(x), float(y), float(rng.uniform(-math.pi, math.pi))])
+        if goal is None:
+            comp = labels[spec.world_to_cell(start[0], start[1])]
+            rows, cols = np.nonzero(drawable & (labels == comp))
+            xs, ys = spec.cell_to_world(rows, cols)
+            d = np.hypot(xs - start[0], ys - start[1])
+            far = d >= self._min_goal_distance
+            pick = far if far.any() else d > self._goal_tol
+            if not pick.any():
+                raise ValueError(
+                    f"no goal cell reachable from start ({start[0]:.2f}, {start[1]:.2f})")
+            idx = np.flatnonzero(pick)
+            i = idx[rng.integers(idx.size)]
+            goal = np.array([float(xs[i]), float(ys[i])])
+        return start, goal
+
+    def _sense(self) -> None:
+        """One sonar scan into both grids; a stereo frame every k steps (with SIFT)."""
+        assert self._world is not None and self._mapper is not None
+        self._scan = self._world.sonar()
+        self._mapper.add_scan(self._scan)
+        stereo_due = self._use_sift and self._steps % self._stereo_every == 0
+        if stereo_due or self._camera_obs:
+            self._frame = self._world.stereo()
+            self._frame_step = self._steps
+        if stereo_due:
+            lm = self._mapper.add_stereo(self._frame)
+            self._landmarks = [*self._landmarks[-4:], lm]
+        self._map_cache = None
+
+    def _goal_distance(self) -> float:
+        p = self.pose()
+        return float(math.hypot(self._goal[0] - p[0], self._goal[1] - p[1]))
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        p = self.pose()
+        c, s = math.cos(p[2]), math.sin(p[2])
+        dx, dy = self._goal[0] - p[0], self._goal[1] - p[1]
+        ranges = np.clip(np.asarray(self._scan.ranges, dtype=np.float32), 0.0, self._r_max)
+        obs = {
+            "sonar": ranges,
+            "pose": np.clip(p, self.observation_space["pose"].low,
+                            self.observation_space["pose"].high).astype(np.float32),
+            "goal": np.array([c * dx + s * dy, -s * dx + c * dy], dtype=np.float32),
+            "map": self._crop(p),
+        }
+        if self._camera_obs:
+            obs["left"] = np.array(self._frame.left, dtype=np.uint8, copy=True)
+            obs["right"] = np.array(self._frame.right, dtype=np.uint8, copy=True)
+        return obs
+
+    def _crop(self, pose: np.ndarray) -> np.ndarray:
+        """Egocentric, heading-aligned crop of the selected map (bilinear, ½ off the map)."""
+        assert self._spec is not None
+        grid = self.current_map()
+        n = self._map_size
+        half = (n - 1) / 2.0
+        res = self._res
+        ox, oy = self._spec.origin
+        gres = self._spec.resolution
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        k = res / gres
+        # Source pixel (col, row) of crop pixel (j, i); cv2 puts pixel centres on
+        # integers, the grid puts cell centres at origin + (idx + ½)·res.
+        m = np.array([
+            [c * k, -s * k, (pose[0] - ox) / gres - 0.5 - half * k * (c - s)],
+            [s * k, c * k, (pose[1] - oy) / gres - 0.5 - half * k * (s + c)],
+        ])
+        out = cv2.warpAffine(
+            np.ascontiguousarray(grid, dtype=np.float32), m, (n, n),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=UNKNOWN,
+        )
+        return np.clip(out, 0.0, 1.0, out=out)
+
+    # ---------------------------------------------------------------- render
+
+    def _draw(self) -> np.ndarray:
+        assert self._spec is not None and self._truth is not None and self._world is not None
+        spec = self._spec
+        scale = RENDER_PX_PER_M * spec.resolution  # pixels per cell
+        h_img = max(1, round(spec.shape[0] * scale))
+        w_img = max(1, round(spec.shape[1] * scale))
+        grid = self.current_map()
+        # Image rows run down, grid rows run up (row 0 = smallest y): flip.
+        gray = np.flipud((1.0 - grid) * 255.0).astype(np.uint8)
+        img = cv2.resize(gray, (w_img, h_img), interpolation=cv2.INTER_NEAREST)
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+        edges = self._truth & ~ndimage.binary_erosion(self._truth)
+        edges = cv2.resize(np.flipud(edges).astype(np.uint8), (w_img, h_img),
+                           interpolation=cv2.INTER_NEAREST).astype(bool)
+        img[edges] = (img[edges] * 0.4 + np.array([40, 90, 230]) * 0.6).astype(np.uint8)
+        ox, oy = spec.origin
+
+        def px(x, y):
+            u = (np.asarray(x) - ox) * RENDER_PX_PER_M
+            v = h_img - 1 - (np.asarray(y) - oy) * RENDER_PX_PER_M  # image rows run down
+            return np.stack([u, v], axis=-1)
+
+        shift = 4  # sub-pixel precision for cv2 drawing
+        f = float(1 << shift)
+
+        def pts(a):
+            return np.round(np.asarray(a) * f).astype(np.int32)
+
+        overlay = img.copy()
+        scan = self._scan
+        half = scan.aperture / 2.0
+        for (x, y, th), r, miss in zip(scan.poses, scan.ranges, scan.no_echo, strict=True):
+            a = np.linspace(th - half, th + half, 7)
+            cone = np.vstack([[x, y], np.c_[x + r * np.cos(a), y + r * np.sin(a)]])
+            colour = (60, 200, 60) if miss else (230, 60, 60)
+            cv2.fillPoly(overlay, [pts(px(cone[:, 0], cone[:, 1]))], colour, cv2.LINE_AA, shift)
+        img = cv2.addWeighted(overlay, 0.25, img, 0.75, 0.0)
+        for (x, y, th), r, miss in zip(scan.poses, scan.ranges, scan.no_echo, strict=True):
+            if not miss:
+                a = np.linspace(th - half, th + half, 7)
+                arc = px(x + r * np.cos(a), y + r * np.sin(a))
+                cv2.polylines(img, [pts(arc)], False, (220, 30, 30), 2, cv2.LINE_AA, shift)
+        for lm in self._landmarks:
+            for u, v in px(lm.points[:, 0], lm.points[:, 1]):
+                cv2.circle(img, (int(u), int(v)), 2, (255, 150, 0), -1)
+        if self.planned_path is not None and len(self.planned_path) > 1:
+            path = np.asarray(self.planned_path, dtype=np.float64)
+            cv2.polylines(img, [pts(px(path[:, 0], path[:, 1]))], False, (220, 0, 220), 2,
+                          cv2.LINE_AA, shift)
+        g = px(*self._goal)
+        tol = self._goal_tol * RENDER_PX_PER_M
+        cv2.circle(img, tuple(pts(g)), round(tol * f), (0, 200, 220), 2, cv2.LINE_AA, shift)
+        cv2.drawMarker(img, tuple(int(t) for t in g), (0, 200, 220), cv2.MARKER_CROSS, 12, 2)
+        p = self.pose()
+        centre = px(p[0], p[1])
+        radius = self._robot_radius * RENDER_PX_PER_M
+        cv2.circle(img, tuple(pts(centre)), round(radius * f), (240, 200, 0), -1, cv2.LINE_AA, shift)
+        nose = px(p[0] + self._robot_radius * math.cos(p[2]),
+                  p[1] + self._robot_radius * math.sin(p[2]))
+        cv2.line(img, tuple(pts(centre)), tuple(pts(nose)), (0, 0, 0), 2, cv2.LINE_AA, shift)
+
+        # The camera view beside the map, scaled to the map's height.
+        if self._frame is None or self._frame_step != self._steps:
+            self._frame = self._world.stereo()
+            self._frame_step = self._steps
+        left = np.asarray(self._frame.left, dtype=np.uint8)
+        if left.ndim == 2:
+            left = cv2.cvtColor(left, cv2.COLOR_GRAY2RGB)
+        cam_w = max(1, round(left.shape[1] * h_img / left.shape[0]))
+        cam = cv2.resize(left, (cam_w, h_img), interpolation=cv2.INTER_AREA)
+        sep = np.full((h_img, 4, 3), 255, np.uint8)
+        return np.ascontiguousarray(np.hstack([img, sep, cam]))
+
+
+def fusion_sonar_model(cfg: WorldConfig) -> fusion.SonarModel:
+    """The sonar inverse model matching a world's sonar ring.
+
+    Aperture, minimum and maximum range come from ``cfg``; the rest are
+    ``fusion.SonarModel``'s defaults (which widen ε to one cell on coarse grids).
+    """
+    return fusion.SonarModel(
+        aperture=math.radians(float(cfg.sonar_aperture_deg)),
+        min_range=float(cfg.sonar_min_range),
+        max_range=float(cfg.sonar_max_range),
+    )
+
+
+def _noisy(cfg: WorldConfig) -> bool:
+    return any(float(getattr(cfg, name, 0.0) or 0.0) > 0.0
+               for name in ("range_sigma_rel", "dropout_prob", "specular_prob"))
+
+
+def _reseed_world(world: World, seed: int) -> bool:
+    """Reseed a reused World's sensor-noise generator; False if it has no known hook."""
+    if hasattr(world, "seed") and callable(world.seed):
+        world.seed(seed)
+        return True
+    for attr in ("rng", "np_random", "_rng"):
+        if isinstance(getattr(world, attr, None), np.random.Generator):
+            setattr(world, attr, np.random.default_rng(seed))
+            return True
+    return False

@@ -1,0 +1,303 @@
+"""An autopilot for :class:`sim.OfficeNavEnv`: potential-field planning on the live map.
+
+This is the paper's pipeline end to end: the env fuses sonar (and SIFT
+stereo) into occupancy maps; the policy plans on the *current* fused map with
+the potential-field planner (``planner.plan``, local-minimum escape on),
+follows the path with ``planner.PathFollower`` and replans as the map grows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import gymnasium as gym
+import numpy as np
+from scipy import ndimage
+
+import planner
+
+__all__ = ["PotentialFieldPolicy"]
+
+#: A frontier target closer than this (m) counts as reached: turn in place instead.
+NEAR_M = 0.3
+
+
+class PotentialFieldPolicy:
+    """Plan on the env's current map and follow the path: ``action = policy(obs)``.
+
+    Every ``replan_every`` steps, on a new episode, when the path ahead runs
+    into a cell the map now calls occupied, or when the follower reports the
+    end of a path that does not reach the goal, it plans from the robot's
+    pose to the goal on ``env.unwrapped.current_map()`` with
+    :func:`planner.plan` (potential field, eqs. 13–16, with escapes); if that
+    fails it falls back to :func:`planner.astar` on the same map and
+    inflation, then with ``tight_factor`` × the inflation; if the goal is cut off on the current map (a doorway seen from
+    afar through a wide sonar cone looks shut), it drives by A* to the
+    reachable cell nearest the goal, where the sonar sees better; if even
+    that fails it turns in place, sweeping the sonar, and tries again next
+    step. The path it follows is
+    set on ``env.unwrapped.planned_path`` for ``render()``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        An :class:`sim.OfficeNavEnv`, wrapped or not.
+    replan_every : int, default 10
+        Steps between regular replans (≥ 1).
+    planner_config : planner.PlannerConfig, optional
+        Planner settings; default: ``PlannerConfig()`` (escape on) with the
+        field's ``robot_radius`` set to the env's ``robot_radius``.
+    follower_config : planner.FollowerConfig, optional
+        Path-follower settings; default: the follower's defaults.
+    lookahead : float, default 2.0
+        Metres of path ahead checked for new obstacles every step.
+    tight_factor : float, default 0.5
+        Inflation (robot radius) factor of the second A* fallback, in (0, 1];
+        1 turns that fallback off.
+
+    Examples
+    --------
+    >>> import gymnasium as gym, sim  # doctest: +SKIP
+    >>> env = gym.make("sonarsift/OfficeNav-v0", use_sift=False)  # doctest: +SKIP
+    >>> policy = sim.PotentialFieldPolicy(env)  # doctest: +SKIP
+    >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
+    >>> obs, reward, terminated, truncated, info = env.step(policy(obs))  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        replan_every: int = 10,
+        planner_config: planner.PlannerConfig | None = None,
+        follower_config: planner.FollowerConfig | None = None,
+        lookahead: float = 2.0,
+        tight_factor: float = 0.5,
+    ) -> None:
+        base = env.unwrapped
+        for attr in ("current_map", "map_spec", "pose", "goal", "speed_limits", "episode",
+                     "robot_radius"):
+            if not hasattr(base, attr):
+                raise ValueError(
+                    f"PotentialFieldPolicy needs a sim.OfficeNavEnv, got {type(base).__name__}"
+                )
+        if isinstance(replan_every, bool) or not isinstance(replan_every, int | np.integer) \
+                or replan_every < 1:
+            raise ValueError(f"replan_every must be an integer >= 1, got {replan_every!r}")
+        if not (math.isfinite(lookahead) and lookahead >= 0):
+            raise ValueError(f"lookahead must be >= 0, got {lookahead!r}")
+        self.env = base
+        self.replan_every = int(replan_every)
+        if planner_config is None:
+            # Inflate by the env's robot radius (the chassis' circumscribed
+            # circle), so that turning in place on a planned path is safe.
+            planner_config = planner.PlannerConfig(
+                field=planner.FieldConfig(robot_radius=float(base.robot_radius)))
+        self.config = planner_config
+        self.follower_config = follower_config
+        self.lookahead = float(lookahead)
+        if not (math.isfinite(tight_factor) and 0.0 < tight_factor <= 1.0):
+            raise ValueError(f"tight_factor must be in (0, 1], got {tight_factor!r}")
+        self.tight_factor = float(tight_factor)
+        self._episode = -1
+        self._since_plan = 0
+        self._follower: planner.PathFollower | None = None
+        self._path: np.ndarray | None = None
+        #: How the current path was made: "plan", "astar", "astar_tight", "frontier" or "none".
+        self.source = "none"
+        #: Counters over the policy's life: plans made by each method, failures.
+        self.stats = {"plan": 0, "astar": 0, "astar_tight": 0, "frontier": 0, "none": 0}
+
+    @property
+    def path(self) -> np.ndarray | None:
+        """The path being followed ((N, 2) world metres) or None."""
+        return None if self._path is None else self._path.copy()
+
+    def reset(self) -> None:
+        """Forget the current path (called automatically on a new episode)."""
+        self._follower = None
+        self._path = None
+        self._since_plan = 0
+        self.source = "none"
+        self.env.planned_path = None
+
+    def __call__(self, obs=None) -> np.ndarray:
+        """Action in [-1, 1]² for the env's current state (``obs`` is not needed)."""
+        env = self.env
+        if env.episode != self._episode:
+            self._episode = env.episode
+            self.reset()
+        pose = env.pose()
+        self._since_plan += 1
+        if (
+            self._follower is None
+            or self._since_plan >= self.replan_every
+            or self._blocked(pose)
+            or self._follower.reached
+        ):
+            self._replan(pose)
+        if self._follower is None:
+            return self._turn_toward_goal(pose)
+        v, omega = self._follower.command(pose)
+        v_max, w_max = env.speed_limits
+        return np.clip(np.array([v / v_max, omega / w_max], dtype=np.float32), -1.0, 1.0)
+
+    # ------------------------------------------------------------ internals
+
+    def _replan(self, pose: np.ndarray) -> None:
+        env = self.env
+        spec = env.map_spec
+        start = (float(pose[0]), float(pose[1]))
+        goal = tuple(float(g) for g in env.goal)
+        grid = self._planning_map(start, goal)
+        self._since_plan = 0
+        path = None
+        source = "none"
+        field_cfg = self.config.field
+        try:
+            fld = planner.PotentialField(grid, spec, field_cfg)
+            result = planner.plan(grid, spec, start, goal, self.config, field=fld)
+        except ValueError:
+            fld, result = None, None
+        if result is not None and result.reached and len(result.path) >= 2:
+            path, source = np.asarray(result.path, dtype=np.float64), "plan"
+        elif fld is not None:
+            found = planner.astar(fld, spec, start, goal)
+            if found is not None and len(found) >= 2:
+                path, source = np.asarray(found, dtype=np.float64), "astar"
+            tight = None
+            if path is None and self.tight_factor < 1.0:
+                # Half the inflation: sonar blur narrows every doorway by about
+                # the cone's width; the follower still keeps to the middle.
+                tight_cfg = dataclasses.replace(
+                    field_cfg, robot_radius=self.tight_factor * field_cfg.robot_radius)
+                tight = planner.PotentialField(grid, spec, tight_cfg)
+                found = planner.astar(tight, spec, start, goal)
+                if found is not None and len(found) >= 2:
+                    path, source, fld = np.asarray(found, dtype=np.float64), "astar_tight", tight
+            if path is None:
+                # The goal is cut off on the current map: a doorway seen from
+                # afar through a 25° cone looks shut. Go to the reachable cell
+                # nearest the goal; close up, the sonar sees through the door.
+                target = _nearest_reachable(fld.free, spec, start, goal)
+                if target is not None:
+                    found = planner.astar(fld, spec, start, target)
+                    if found is not None and len(found) >= 2:
+                        path, source = np.asarray(found, dtype=np.float64), "frontier"
+        if path is not None and fld is not None:
+            path = _shortcut(path, fld.free, spec)
+        self.stats[source] += 1
+        self.source = source
+        self._path = path
+        env.planned_path = None if path is None else path.copy()
+        if path is None:
+            self._follower = None
+        elif self._follower is None:
+            self._follower = planner.PathFollower(path, self.follower_config)
+        else:
+            self._follower.reset(path)
+
+    def _planning_map(self, start, goal) -> np.ndarray:
+        """The current map with the robot's footprint and the goal's disk marked free.
+
+        The robot stands where it is, so nothing lies within its radius: cells
+        there that the map calls occupied are sonar blur (a 25° cone smears an
+        echo across its width). The goal is free by the task's definition.
+        Without this the planner reports ``start_blocked`` whenever the robot
+        stands near a wall, a doorway above all.
+        """
+        env = self.env
+        spec = env.map_spec
+        grid = np.array(env.current_map(), dtype=np.float32, copy=True)
+        radius = float(self.config.field.robot_radius) + 1.5 * spec.resolution
+        xs, ys = spec.cell_centres()
+        threshold = float(self.config.field.obstacle_threshold)
+        free_value = np.float32(min(0.5, threshold) - 0.1)
+        for x, y in (start, goal):
+            disk = (xs - x) ** 2 + (ys - y) ** 2 <= radius**2
+            np.minimum(grid, free_value, out=grid, where=disk)
+        return grid
+
+    def _blocked(self, pose: np.ndarray) -> bool:
+        """Whether the next ``lookahead`` metres of path cross a cell now mapped occupied."""
+        if self._path is None or self.lookahead == 0:
+            return False
+        env = self.env
+        spec = env.map_spec
+        grid = env.current_map()
+        path = self._path
+        # Only the part of the path ahead of the robot's nearest point.
+        i0 = int(np.argmin(np.hypot(path[:, 0] - pose[0], path[:, 1] - pose[1])))
+        ahead = path[i0:]
+        seg = np.hypot(np.diff(ahead[:, 0]), np.diff(ahead[:, 1]))
+        keep = np.concatenate([[0.0], np.cumsum(seg)]) <= self.lookahead
+        ahead = ahead[keep]
+        if len(ahead) < 2:
+            return False
+        # Sample at half-cell spacing so no cell on the way is skipped.
+        seg = np.hypot(np.diff(ahead[:, 0]), np.diff(ahead[:, 1]))
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        t = np.arange(0.0, s[-1], spec.resolution / 2.0)
+        xs = np.interp(t, s, ahead[:, 0])
+        ys = np.interp(t, s, ahead[:, 1])
+        rows, cols = spec.world_to_cell(xs, ys, check=False)
+        inside = spec.in_bounds(rows, cols)
+        threshold = float(self.config.field.obstacle_threshold)
+        return bool(np.any(grid[rows[inside], cols[inside]] >= threshold))
+
+    def _turn_toward_goal(self, pose: np.ndarray) -> np.ndarray:
+        # Turn one way only: alternating toward the goal bearing would sweep
+        # the same narrow sector over and over.
+        return np.array([0.0, 1.0], dtype=np.float32)
+
+
+def _nearest_reachable(free: np.ndarray, spec, start, goal) -> tuple[float, float] | None:
+    """Centre of the free cell reachable from ``start`` (8-connected) nearest to ``goal``."""
+    r, c = spec.world_to_cell(*start, check=False)
+    if not (spec.in_bounds(r, c) and free[r, c]):
+        return None
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3), bool))
+    rows, cols = np.nonzero(labels == labels[r, c])
+    xs, ys = spec.cell_to_world(rows, cols)
+    i = int(np.argmin(np.hypot(xs - goal[0], ys - goal[1])))
+    if math.hypot(xs[i] - start[0], ys[i] - start[1]) < NEAR_M:
+        return None  # already there: sweeping in place is what can help now
+    return float(xs[i]), float(ys[i])
+
+
+def _segment_free(free: np.ndarray, spec, p0: np.ndarray, p1: np.ndarray) -> bool:
+    """Whether the straight segment crosses only free (inflated-map) cells, sampled at res/3."""
+    n = max(2, int(np.ceil(np.hypot(*(p1 - p0)) / (spec.resolution / 3.0))) + 1)
+    t = np.linspace(0.0, 1.0, n)
+    rows, cols = spec.world_to_cell(p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1]),
+                                    check=False)
+    inside = spec.in_bounds(rows, cols)
+    return bool(inside.all() and free[rows, cols].all())
+
+
+def _shortcut(path: np.ndarray, free: np.ndarray, spec) -> np.ndarray:
+    """Greedy line-of-sight shortcut of a path on the inflated free space.
+
+    A descent path that escaped local minima zig-zags cell to cell and can
+    double back; a follower with a look-ahead would then turn to and fro.
+    Dropping every vertex that a free straight segment can skip keeps the
+    path's clearance (segments are checked on the same inflated free space)
+    and its homotopy, and leaves one smooth polyline to follow.
+    """
+    if len(path) < 3:
+        return path
+    out = [path[0]]
+    anchor = 0
+    i = 1
+    while i < len(path):
+        if _segment_free(free, spec, path[anchor], path[i]):
+            i += 1
+            continue
+        # path[i] is not visible from the anchor: keep the last visible vertex.
+        anchor = max(i - 1, anchor + 1)
+        out.append(path[anchor])
+        i = anchor + 1
+    if not np.array_equal(out[-1], path[-1]):
+        out.append(path[-1])
+    return np.asarray(out, dtype=np.float64)

@@ -1,0 +1,104 @@
+"""``sonarsift reproduce --preset fast`` end to end (what CI runs), and its bad inputs."""
+
+import json
+
+import pytest
+from _bench_helpers import needs_world, snapshot
+
+pytestmark = [pytest.mark.slow, pytest.mark.gl, needs_world]
+
+MAP_KEYS = {"brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied", "coverage"}
+PATH_KEYS = {"status", "reached", "collision", "length_m", "length_ratio"}
+FILES = ("ground_truth.png", "fig5_bayes_fused.png", "fig6_ds_m_o.png", "fig7_ds_m_e.png",
+         "fig8_ds_m_oe.png", "fig9_ds_pignistic.png", "maps_overview.png", "metrics.json",
+         "report.md", "maps.npz", "nav2/bayes_fused.pgm", "nav2/bayes_fused.yaml",
+         "nav2/ds_fused.pgm", "nav2/ds_fused.yaml")
+
+
+@pytest.fixture(scope="module")
+def fast_run(tmp_path_factory):
+    from benchmarks.cli import main
+
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--preset", "fast", "--out", str(out)]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
+
+
+def test_every_file_exists(fast_run):
+    out, _ = fast_run
+    for name in FILES:
+        p = out / name
+        assert p.is_file(), name
+        assert p.stat().st_size > 0, name
+    assert (out / "fig5_bayes_fused.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = (out / "report.md").read_text()
+    for name in FILES:
+        if name.endswith(".png"):
+            assert f"]({name})" in report
+
+
+def test_metrics_schema_is_complete(fast_run):
+    _, m = fast_run
+    assert set(m["maps"]) == {f"{a}_{b}" for a in ("bayes", "ds")
+                              for b in ("sonar", "sift", "fused")}
+    for key, entry in m["maps"].items():
+        assert MAP_KEYS <= set(entry), key
+        assert 0.0 <= entry["brier"] <= 1.0
+        assert 0.0 <= entry["coverage"] <= 1.0
+    assert set(m["paths"]) == {"bayes_fused", "ds_fused", "ds_m_o", "ds_m_e", "ds_m_oe"}
+    for key, entry in m["paths"].items():
+        assert PATH_KEYS <= set(entry), key
+        assert isinstance(entry["reached"], bool)
+        assert isinstance(entry["collision"], bool)
+        assert entry["length_m"] >= 0.0
+
+
+def test_saved_maps_and_nav2_match_the_metrics(fast_run):
+    import numpy as np
+
+    import fusion
+
+    out, _ = fast_run
+    saved = fusion.load_maps(out / "maps.npz")
+    prob, spec = fusion.import_nav2(out / "nav2" / "bayes_fused.yaml")
+    assert spec.shape == saved.spec.shape
+    truth = saved.layers["ground_truth"] > 0.5
+    # nav2 trinary: occupied cells of the export are where the fused map is >= 0.65
+    assert np.array_equal(prob >= 0.65 - 1e-6, saved.layers["bayes_fused"] >= 0.65)
+    assert truth.any()
+    assert (~truth).any()
+
+
+def test_ds_fused_map_beats_sonar_only_on_brier(fast_run):
+    _, m = fast_run
+    assert m["maps"]["ds_fused"]["brier"] < m["maps"]["ds_sonar"]["brier"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured, not loosened: the paper's Bayes rule (eqs. 4-5 with threshold T_o = 0.6, rule 1) "
+    "saturates every cell where either grid passes T_o to P = 1, so the fused Bayes map is "
+    "over-confident: Brier 0.330 fused vs 0.244 sonar-only on the office, fast preset"))
+def test_bayes_fused_map_beats_sonar_only_on_brier(fast_run):
+    _, m = fast_run
+    assert m["maps"]["bayes_fused"]["brier"] < m["maps"]["bayes_sonar"]["brier"]
+
+
+def test_unknown_scene_is_one_line_error_and_nothing_lost(cli, fast_run):
+    out, _ = fast_run
+    before = snapshot(out)
+    rc, _, err = cli("reproduce", "--scene", "no_such_scene.xml", "--out", str(out))
+    assert rc == 1
+    assert err.startswith("sonarsift: error:")
+    assert len(err.strip().splitlines()) == 1
+    assert "no_such_scene" in err
+    assert snapshot(out) == before
+
+
+def test_unwritable_out_is_one_line_error(cli, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc, _, err = cli("reproduce", "--preset", "tiny", "--out", str(blocker / "out"))
+    assert rc == 1
+    assert err.startswith("sonarsift: error:")
+    assert len(err.strip().splitlines()) == 1
+    assert blocker.read_text() == "x"

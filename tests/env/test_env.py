@@ -1,0 +1,368 @@
+"""OfficeNavEnv against Gymnasium's API, its own contract and independent geometry."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from numpy.testing import assert_array_equal
+from scipy import ndimage
+
+import planner
+import sim
+
+IDS = ["sonarsift/OfficeNav-v0", "sonarsift/RandomOfficeNav-v0"]
+
+
+def make(env_id="sonarsift/OfficeNav-v0", **kwargs):
+    kwargs.setdefault("world_config", sim.WorldConfig(camera_width=160, camera_height=120))
+    return gym.make(env_id, **kwargs)
+
+
+# ----------------------------------------------------------------- registry
+
+
+def test_ids_registered_with_time_limit():
+    for env_id in IDS:
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == sim._register.MAX_EPISODE_STEPS
+        assert spec.entry_point == "sim.env:OfficeNavEnv"
+    assert "OfficeNavEnv" in sim.__all__
+    assert "PotentialFieldPolicy" in sim.__all__
+
+
+def test_constructor_builds_no_world():
+    # No MuJoCo model and above all no GL context before reset(): a fork-based
+    # vector env builds a dummy env in the parent process.
+    env = make(use_sift=True, camera_obs=True)
+    assert env.unwrapped.world is None
+    env.close()
+
+
+# ---------------------------------------------------------------- check_env
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("fusion_method", ["bayes", "ds"])
+def test_check_env_no_warnings(env_id, fusion_method, small_world):
+    # SIFT every 3rd step keeps both paths (with and without a stereo frame) in the check.
+    env = gym.make(env_id, fusion=fusion_method, world_config=small_world, stereo_every=3,
+                   render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    env.close()
+
+
+# ---------------------------------------------------------------- determinism
+
+
+def _rollout(seed, steps=50, **kwargs):
+    env = make(**kwargs)
+    rng = np.random.default_rng(1234)  # the same actions for every rollout
+    obs, _ = env.reset(seed=seed)
+    observations, rewards = [obs], []
+    for _ in range(steps):
+        obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2))
+        observations.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    maps = env.unwrapped.mapper.maps()
+    env.close()
+    return observations, np.array(rewards), maps
+
+
+NOISY = {"range_sigma_rel": 0.03, "dropout_prob": 0.05, "specular_prob": 0.2}
+
+
+@pytest.mark.gl
+def test_same_seed_same_everything_with_noise_and_sift():
+    kwargs = {"use_sift": True, "stereo_every": 10, **NOISY}
+    obs_a, rew_a, maps_a = _rollout(7, **kwargs)
+    obs_b, rew_b, maps_b = _rollout(7, **kwargs)
+    assert len(obs_a) == len(obs_b) > 1
+    for oa, ob in zip(obs_a, obs_b, strict=True):
+        for key in oa:
+            assert_array_equal(oa[key], ob[key], err_msg=key)
+    assert_array_equal(rew_a, rew_b)
+    assert maps_a.keys() == maps_b.keys()
+    for key in maps_a:
+        assert_array_equal(maps_a[key], maps_b[key], err_msg=key)
+
+
+def test_different_seeds_differ():
+    obs_a, rew_a, maps_a = _rollout(1, steps=5, use_sift=False)
+    obs_b, rew_b, maps_b = _rollout(2, steps=5, use_sift=False)
+    assert not np.array_equal(obs_a[0]["pose"], obs_b[0]["pose"])
+    assert not np.array_equal(maps_a["bayes_fused"], maps_b["bayes_fused"])
+
+
+def test_noise_is_seeded_by_reset_when_world_is_reused():
+    # The office World is reused across resets; its noise must restart from the seed.
+    env = make(use_sift=False, **NOISY)
+    start = (2.0, 2.0, 0.0)
+    first = None
+    try:
+        obs, _ = env.reset(seed=3)
+        start = tuple(float(v) for v in obs["pose"])
+        obs_1, _ = env.reset(seed=3, options={"start": start, "goal": "default"})
+        seq_1 = [env.step(np.array([0.2, 0.1]))[0]["sonar"] for _ in range(5)]
+        env.reset(seed=4)
+        obs_2, _ = env.reset(seed=3, options={"start": start, "goal": "default"})
+        seq_2 = [env.step(np.array([0.2, 0.1]))[0]["sonar"] for _ in range(5)]
+        first = obs_1["sonar"]
+        assert_array_equal(obs_1["sonar"], obs_2["sonar"])
+        assert_array_equal(np.array(seq_1), np.array(seq_2))
+        # and with other seeds the noise differs
+        obs_3, _ = env.reset(seed=5, options={"start": start, "goal": "default"})
+        assert not np.array_equal(obs_3["sonar"], first)
+    finally:
+        env.close()
+
+
+# ---------------------------------------------------------------- spaces
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("camera_obs", [False, True])
+def test_observations_finite_and_declared(camera_obs):
+    env = make(camera_obs=camera_obs, use_sift=camera_obs, stereo_every=2, map_size=48)
+    space = env.observation_space
+    expected = {"sonar", "pose", "goal", "map"} | ({"left", "right"} if camera_obs else set())
+    assert set(space.spaces) == expected
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(6):
+        for key, sub in space.spaces.items():
+            value = obs[key]
+            assert isinstance(value, np.ndarray), key
+            assert value.dtype == sub.dtype, key
+            assert value.shape == sub.shape, key
+            assert np.all(np.isfinite(value)), key
+        assert obs in space
+        obs, *_ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+    if camera_obs:
+        assert obs["left"].shape == (120, 160, 3)
+        assert obs["left"].std() > 0  # a real image, not a blank buffer
+    env.close()
+
+
+def test_pose_and_goal_observation_geometry():
+    env = make(use_sift=False)
+    obs, info = env.reset(seed=11)
+    base = env.unwrapped
+    x, y, th = base.pose()
+    gx, gy = base.goal
+    assert_array_equal(obs["pose"], np.array([x, y, th], np.float32))
+    # Goal in the robot frame, by rotating the world offset by -θ.
+    rel = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]]) @ [gx - x, gy - y]
+    np.testing.assert_allclose(obs["goal"], rel, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(obs["goal"]), info["distance"], rtol=1e-5)
+    env.close()
+
+
+def test_map_crop_matches_independent_interpolation():
+    env = make(use_sift=False, map_size=33)
+    obs, _ = env.reset(seed=5)
+    for _ in range(8):  # some map content and a non-trivial heading
+        obs, *_ = env.step(np.array([0.3, 0.8]))
+    base = env.unwrapped
+    grid = np.asarray(base.current_map(), dtype=np.float64)
+    spec = base.map_spec
+    x, y, th = base.pose()
+    n = 33
+    half = (n - 1) / 2
+    i, j = np.mgrid[0:n, 0:n]
+    a = (j - half) * spec.resolution  # forward
+    b = (i - half) * spec.resolution  # left
+    wx = x + math.cos(th) * a - math.sin(th) * b
+    wy = y + math.sin(th) * a + math.cos(th) * b
+    col = (wx - spec.origin[0]) / spec.resolution - 0.5
+    row = (wy - spec.origin[1]) / spec.resolution - 0.5
+    want = ndimage.map_coordinates(grid, [row, col], order=1, mode="constant", cval=0.5)
+    # Away from the map border, where cv2 and scipy treat the edge the same.
+    inner = (row > 1) & (row < grid.shape[0] - 2) & (col > 1) & (col < grid.shape[1] - 2)
+    np.testing.assert_allclose(obs["map"][inner], want[inner], atol=2e-3)
+    # The robot's own cell is at the centre of the crop and has been seen free.
+    assert obs["map"][16, 16] < 0.5
+    env.close()
+
+
+# ---------------------------------------------------------------- rewards
+
+
+def test_reward_parts_sum_and_progress_is_distance_decrease():
+    env = make(use_sift=False, time_penalty=0.05, progress_weight=2.0)
+    env.reset(seed=2)
+    base = env.unwrapped
+    goal = base.goal
+    d_prev = float(np.hypot(*(goal - base.pose()[:2])))
+    for _ in range(10):
+        _, reward, terminated, _, info = env.step(np.array([0.5, 0.0]))
+        parts = info["reward_parts"]
+        assert set(parts) == {"progress", "goal_bonus", "collision", "time"}
+        assert reward == pytest.approx(sum(parts.values()))
+        d = float(np.hypot(*(goal - base.pose()[:2])))
+        assert parts["progress"] == pytest.approx(2.0 * (d_prev - d), abs=1e-9)
+        assert parts["time"] == -0.05
+        d_prev = d
+        if terminated:
+            break
+    env.close()
+
+
+def test_collision_terminates_with_penalty():
+    env = make(use_sift=False, collision_penalty=7.0)
+    env.reset(seed=0)
+    for _ in range(400):  # drive straight until something is hit
+        _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
+        if terminated or truncated:
+            break
+    assert terminated and info["collision"] and not info["success"]
+    assert info["reward_parts"]["collision"] == -7.0
+    assert "metrics" in info  # metrics come at the episode's end
+    for name in ("bayes_fused", "ds_fused", "bayes_sonar", "ds_sonar"):
+        assert 0.0 <= info["metrics"][name]["coverage"] <= 1.0
+    env.close()
+
+
+def test_metrics_every_n_steps():
+    env = make(use_sift=False, metrics_every=3)
+    env.reset(seed=1)
+    has = []
+    for _ in range(6):
+        *_, info = env.step(np.array([0.0, 0.5]))  # turning in place: no collision
+        has.append("metrics" in info)
+    assert has == [False, False, True, False, False, True]
+    env.close()
+
+
+# ------------------------------------------------------------ starting state
+
+
+def test_drawn_start_and_goal_are_free_and_reachable():
+    env = make(use_sift=False)
+    base = env.unwrapped
+    for seed in range(3):
+        _, info = env.reset(seed=seed)
+        truth, spec = base.ground_truth, base.map_spec
+        clearance = ndimage.distance_transform_edt(~truth) * spec.resolution
+        for name, xy in (("start", info["start"][:2]), ("goal", info["goal"])):
+            r, c = spec.world_to_cell(*xy)
+            assert clearance[r, c] > base.robot_radius, name
+        path = planner.astar(truth, spec, tuple(info["start"][:2]),
+                             tuple(info["goal"]))
+        assert path is not None
+    env.close()
+
+
+def test_options_fix_start_and_goal(office_task):
+    start, goal = office_task
+    env = make(use_sift=False)
+    obs, info = env.reset(seed=0, options={"start": start, "goal": goal})
+    np.testing.assert_allclose(obs["pose"][:2], start[:2], atol=0.02)
+    assert_array_equal(env.unwrapped.goal, goal)
+    obs2, _ = env.reset(seed=99, options={"start": "default", "goal": "default"})
+    np.testing.assert_allclose(obs2["pose"], obs["pose"], atol=1e-6)
+    env.close()
+
+
+# ------------------------------------------------------------------ render
+
+
+@pytest.mark.gl
+def test_render_rgb_array_shows_map_and_camera(small_world):
+    env = gym.make("sonarsift/OfficeNav-v0", world_config=small_world, use_sift=True,
+                   render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    base = env.unwrapped
+    spec = base.map_spec
+    map_w = round(spec.shape[1] * sim.env.RENDER_PX_PER_M * spec.resolution)
+    # camera view beside the map, scaled to its height
+    assert frame.shape[1] > map_w
+    assert frame[:, map_w + 4:].std() > 0
+    # drawing a path changes the picture
+    base.planned_path = np.array([base.pose()[:2], base.goal])
+    assert not np.array_equal(env.render(), frame)
+    env.close()
+
+
+# ------------------------------------------------------------------- close
+
+
+@pytest.mark.gl
+def test_close_releases_renderer_and_closed_env_raises(small_world):
+    env = gym.make("sonarsift/OfficeNav-v0", world_config=small_world, use_sift=True)
+    env.reset(seed=0)
+    world = env.unwrapped.world
+    assert world is not None
+    env.close()
+    assert env.unwrapped.world is None
+    assert world._renderer is None  # World keeps its GL context there (sim/world.py)
+    with pytest.raises(RuntimeError, match="closed"):
+        env.step(np.zeros(2, np.float32))
+    with pytest.raises(RuntimeError, match="closed"):
+        env.reset(seed=0)
+    env.close()  # closing twice is allowed
+
+
+def test_step_before_reset_raises():
+    env = make(use_sift=False)
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.unwrapped.step(np.zeros(2))
+    env.close()
+
+
+# --------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"fusion": "dempster"}, "fusion"),
+        ({"stereo_every": -1}, "stereo_every"),
+        ({"stereo_every": 0}, "stereo_every"),
+        ({"map_size": 1}, "map_size"),
+        ({"map_resolution": 0.0}, "map_resolution"),
+        ({"control_dt": -0.1}, "control_dt"),
+        ({"metrics_every": 0}, "metrics_every"),
+        ({"dropout_prob": 1.5}, "dropout_prob"),
+        ({"t_o": 0.5}, "t_o"),
+        ({"render_mode": "human"}, "render_mode"),
+        ({"world_config": {"camera_width": 10}}, "world_config"),
+    ],
+)
+def test_bad_kwargs(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        sim.OfficeNavEnv(**kwargs)
+
+
+def test_bad_actions_and_options(office_task):
+    start, _ = office_task
+    env = make(use_sift=False)
+    env.reset(seed=0)
+    base = env.unwrapped
+    for bad in (np.zeros(3), np.zeros((2, 1)), [np.nan, 0.0], [0.0, np.inf]):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+    # A goal inside a wall: pick an occupied cell of the ground truth.
+    truth, spec = base.ground_truth, base.map_spec
+    r, c = np.argwhere(ndimage.binary_erosion(truth, iterations=2))[0]
+    wall = tuple(float(v) for v in spec.cell_to_world(r, c))
+    with pytest.raises(ValueError, match=r"goal .* inside an obstacle"):
+        env.reset(options={"start": start, "goal": wall})
+    with pytest.raises(ValueError, match="start"):
+        env.reset(options={"start": (*wall, 0.0)})
+    with pytest.raises(ValueError, match="goal .* outside the map"):
+        env.reset(options={"goal": (1e3, 1e3)})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"gaol": (1.0, 1.0)})
+    env.close()

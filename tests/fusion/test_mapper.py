@@ -1,0 +1,151 @@
+"""Mapper: a simulated sonar sweep along a known wall (geometry computed here, no sim import)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fusion import (
+    BayesGrid,
+    DSGrid,
+    GridSpec,
+    Landmarks,
+    Mapper,
+    SonarModel,
+    SonarScan,
+    ds_combine,
+    threshold,
+)
+
+WALL_X = 3.0
+SPEC = GridSpec(origin=(-1.0, -3.0), resolution=0.05, shape=(120, 120))  # x -1..5, y -3..3
+MODEL = SonarModel()
+ANGLES = np.radians([-90, -50, -30, -10, 10, 30, 50, 90, 180])
+
+
+def first_echo(x, y, th, half=MODEL.aperture / 2, rmax=MODEL.max_range):
+    """Nearest point of the wall x = WALL_X inside the cone, or None (no echo)."""
+    d = WALL_X - x
+    if d <= 0:
+        return None
+    # The closest wall point is along the normal (angle 0) if inside the cone,
+    # else along the cone edge nearest to the normal.
+    a = 0.0 if abs(th) <= half else th - math.copysign(half, th)
+    if abs(a) >= math.pi / 2:
+        return None
+    r = d / math.cos(a)
+    return r if r < rmax else None
+
+
+def sweep():
+    scans = []
+    for t, y in enumerate(np.linspace(-1.5, 1.5, 16)):
+        x = 0.0
+        poses, ranges, no_echo = [], [], []
+        for a in ANGLES:
+            px, py = x + 0.2 * math.cos(a), y + 0.2 * math.sin(a)
+            r = first_echo(px, py, a)
+            poses.append((px, py, a))
+            ranges.append(MODEL.max_range if r is None else r)
+            no_echo.append(r is None)
+        scans.append(SonarScan(ranges, poses, MODEL.aperture, MODEL.min_range,
+                               MODEL.max_range, no_echo=no_echo, time=0.1 * t))
+    return scans
+
+
+def region(grid, x0, x1, y0, y1):
+    xc, yc = SPEC.cell_centres()
+    return grid[(xc >= x0) & (xc < x1) & (yc >= y0) & (yc < y1)]
+
+
+@pytest.fixture(scope="module")
+def mapper():
+    m = Mapper(SPEC, sonar_model=MODEL)
+    for s in sweep():
+        m.add_scan(s)
+    return m
+
+
+def test_wall_occupied_front_free_both_methods(mapper):
+    maps = mapper.maps()
+    for key in ("bayes_sonar", "ds_sonar"):
+        g = maps[key]
+        wall = region(g, WALL_X - 0.05, WALL_X + 0.05, -1.0, 1.0)
+        front = region(g, 0.6, 2.5, -1.0, 1.0)
+        assert wall.mean() > 0.75, key
+        assert front.max() < 0.5, key
+        assert front.mean() < 0.25, key
+        behind = region(g, WALL_X + 0.3, 5.0, -1.0, 1.0)  # never seen
+        np.testing.assert_array_equal(behind, 0.5)
+    ds = mapper.ds_sonar.masses
+    assert region(ds[..., 0], WALL_X - 0.05, WALL_X + 0.05, -1.0, 1.0).mean() > 0.7
+    obs = mapper.observed("sonar")
+    assert region(obs, 0.6, 2.5, -1.0, 1.0).all()
+    assert not region(obs, WALL_X + 0.3, 5.0, -3.0, 3.0).any()
+    assert not mapper.observed("sift").any()
+    np.testing.assert_array_equal(mapper.observed("fused"), obs)
+
+
+def test_fused_maps_without_sift_are_the_sonar_maps(mapper):
+    # SIFT grids untouched: P = 1/2 is neutral in eq. (5), vacuous masses are Dempster's identity.
+    np.testing.assert_allclose(mapper.bayes_fused(),
+                               threshold(mapper.bayes_sonar.prob(), mapper.t_o), atol=1e-6)
+    m, k = mapper.ds_fused()
+    np.testing.assert_allclose(m, mapper.ds_sonar.masses, atol=1e-6)
+    np.testing.assert_array_equal(k, 0.0)
+    maps = mapper.maps()
+    assert set(maps) == {"bayes_sonar", "bayes_sift", "bayes_fused", "ds_sonar", "ds_sift",
+                         "ds_fused", "ds_m_o", "ds_m_e", "ds_m_oe", "ds_conflict"}
+    for v in maps.values():
+        assert v.shape == SPEC.shape
+        assert v.dtype == np.float32
+        assert np.isfinite(v).all()
+
+
+def test_deterministic_and_same_as_separate_grids():
+    scans = sweep()
+    a, b = Mapper(SPEC, sonar_model=MODEL), Mapper(SPEC, sonar_model=MODEL)
+    bg, dg = BayesGrid(SPEC), DSGrid(SPEC)
+    for s in scans:
+        a.add_scan(s)
+        b.add_scan(s)
+        bg.update_scan(s, MODEL)
+        dg.update_scan(s, MODEL)
+    np.testing.assert_array_equal(a.bayes_sonar.log_odds, b.bayes_sonar.log_odds)
+    np.testing.assert_array_equal(a.ds_sonar.masses, b.ds_sonar.masses)
+    np.testing.assert_array_equal(a.bayes_sonar.log_odds, bg.log_odds)
+    np.testing.assert_array_equal(a.ds_sonar.masses, dg.masses)
+    np.testing.assert_array_equal(a.ds_sonar.conflict, dg.conflict)
+
+
+def test_add_landmarks_feeds_both_sift_grids():
+    m = Mapper(SPEC, sonar_model=MODEL)
+    ys = np.linspace(-0.8, 0.8, 9)
+    pts = np.column_stack([np.full(9, WALL_X), ys, np.full(9, 0.5)])
+    cov = np.tile(np.diag([0.03, 0.03, 0.03]) ** 2, (9, 1, 1))
+    m.add_landmarks(Landmarks(pts, cov, camera=(0.0, 0.0, 0.5)))
+    assert m.bayes_sift.observed.any()
+    np.testing.assert_array_equal(m.bayes_sift.observed, m.ds_sift.observed)
+    # One frame: matched models, so BetP of the DS grid equals the Bayes probability.
+    np.testing.assert_allclose(m.ds_sift.pignistic(), m.bayes_sift.prob(), atol=1e-5)
+    p = m.bayes_sift.prob()
+    assert region(p, WALL_X - 0.05, WALL_X + 0.05, -0.8, 0.8).max() > 0.75
+    assert region(p, 0.5, 2.0, -0.3, 0.3).mean() < 0.5
+    assert not m.bayes_sonar.observed.any()
+    # Fused DS with an empty sonar grid is the SIFT grid.
+    fm, _ = m.ds_fused()
+    np.testing.assert_allclose(fm, ds_combine(m.ds_sift.masses, m.ds_sonar.masses)[0])
+
+
+def test_mapper_bad_input():
+    with pytest.raises(ValueError, match="t_o"):
+        Mapper(SPEC, t_o=0.5)
+    with pytest.raises(ValueError, match="GridSpec"):
+        Mapper((10, 10))
+    m = Mapper(SPEC)
+    with pytest.raises(ValueError, match="sensors"):
+        m.observed("lidar")
+    bad = SonarScan([np.nan], [(0.0, 0.0, 0.0)], MODEL.aperture, 0.1, 5.0, no_echo=[False])
+    with pytest.raises(ValueError, match="sonar range 0"):
+        m.add_scan(bad)
+    assert not m.observed("sonar").any()

@@ -1,0 +1,201 @@
+"""Sonar inverse model (MODEL.md eqs. (1)-(3) corrected): geometry, check values, edge cases."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, sonar_evidence
+from fusion.sonar import sonar_evidence_dense
+
+RES = 0.05
+SPEC = GridSpec(origin=(-4.0, -4.0), resolution=RES, shape=(160, 160))
+MODEL = SonarModel()  # Ψ 25°, ε 0.1, μ 0.1, R_max 5, m_max 0.98, r_ref 1
+# A pose on a cell centre facing +x: the cells of its row lie on the beam axis (φ = 0).
+CENTRE = SPEC.cell_to_world(80, 80)
+POSE = (float(CENTRE[0]), float(CENTRE[1]), 0.0)
+
+
+def geometry(pose, spec=SPEC):
+    xc, yc = spec.cell_centres()
+    dx, dy = xc - pose[0], yc - pose[1]
+    delta = np.hypot(dx, dy)
+    phi = (np.arctan2(dy, dx) - pose[2] + np.pi) % (2 * np.pi) - np.pi
+    return delta, phi
+
+
+def test_axis_check_values():
+    r = 2.0  # kappa = r_ref / r = 0.5
+    ev = sonar_evidence(MODEL, POSE, r, False, SPEC)
+    po, pe = ev.dense(SPEC)
+    row = 80
+    col_at = lambda d: 80 + round(d / RES)  # noqa: E731
+    assert po[row, col_at(2.0)] == pytest.approx(0.5, abs=1e-6)  # O_s peak = kappa
+    assert po[row, col_at(1.95)] == pytest.approx(0.5 * (1 - 0.25), abs=1e-6)
+    # Free: F_s = 1 - ((d - mu)/(r - eps - mu))^2 at d = 1.0: 1 - (0.9/1.8)^2 = 0.75.
+    assert pe[row, col_at(1.0)] == pytest.approx(0.75, abs=1e-6)
+    assert pe[row, col_at(2.0)] == 0
+    assert po[row, col_at(1.0)] == 0
+    # Off-axis angular weight A_n = 1 - (2 phi / Psi)^2 (hand-computed at a known cell).
+    delta, phi = geometry(POSE)
+    rr, cc = 80 + 4, col_at(1.0)
+    an = 1 - (phi[rr, cc] / (MODEL.aperture / 2)) ** 2
+    f = 1 - ((delta[rr, cc] - 0.1) / 1.8) ** 2
+    assert pe[rr, cc] == pytest.approx(an * f, abs=1e-6)
+
+
+def test_kappa_caps_at_one_below_r_ref_and_m_max():
+    ev = sonar_evidence(MODEL, POSE, 0.5, False, SPEC)
+    assert ev.phi_o.max() == pytest.approx(0.98)  # kappa = 1, clipped at m_max
+
+
+@pytest.mark.parametrize("r", [0.6, 1.3, 2.45, 4.0])
+def test_untouched_regions_and_band(r):
+    po, pe = sonar_evidence(MODEL, POSE, r, False, SPEC).dense(SPEC)
+    delta, phi = geometry(POSE)
+    touched = (po > 0) | (pe > 0)
+    half = MODEL.aperture / 2
+    assert not touched[np.abs(phi) > half + 1e-9].any()  # outside the aperture
+    assert not touched[delta > r + MODEL.epsilon + 1e-9].any()  # behind the echo band
+    assert not touched[delta < MODEL.min_range - 1e-9].any()  # blind zone
+    assert np.all(np.abs(delta[po > 0] - r) <= MODEL.epsilon + 1e-9)  # band at r within eps
+    assert np.all(delta[pe > 0] <= r - MODEL.epsilon + 1e-9)
+    assert po.max() > 0
+    assert pe.max() > 0
+    assert np.all((po >= 0) & (po <= 0.98) & (pe >= 0) & (pe <= 0.98) & (po + pe <= 1))
+    assert not (po > 0)[pe > 0].any()  # disjoint supports
+
+
+def test_invalid_and_degenerate_readings():
+    # r < mu: invalid, skipped.
+    ev = sonar_evidence(MODEL, POSE, 0.05, False, SPEC)
+    assert ev.phi_o.size == 0
+    # r - eps <= mu: occupied band only, no free region.
+    ev = sonar_evidence(MODEL, POSE, 0.15, False, SPEC)
+    assert ev.phi_o.max() > 0
+    assert ev.phi_e.max() == 0
+    # mu = 0: the transducer's own cell centre (delta = 0) is untouched.
+    m0 = SonarModel(min_range=0.0)
+    po, pe = sonar_evidence(m0, POSE, 1.0, False, SPEC).dense(SPEC)
+    assert po[80, 80] == 0
+    assert pe[80, 80] == 0
+    assert pe[80, 81] > 0
+    # r == 0 with mu == 0: finite, no NaN.
+    po, pe = sonar_evidence(m0, POSE, 0.0, False, SPEC).dense(SPEC)
+    assert np.all(np.isfinite(po))
+    assert np.all(np.isfinite(pe))
+
+
+def test_no_echo_free_and_skip():
+    ev = sonar_evidence(MODEL, POSE, float("nan"), True, SPEC)  # range unused on no echo
+    po, pe = ev.dense(SPEC)
+    delta, _ = geometry(POSE)
+    assert po.max() == 0
+    assert 0 < pe.max() <= MODEL.no_echo_weight + 1e-7
+    assert pe[delta > MODEL.max_range + 1e-9].max(initial=0) == 0
+    # Reaches out towards R_max: something touched beyond 3.5 m (grid edge at ~4 m).
+    assert (pe[delta > 3.5] > 0).any()
+    # r >= R_max without the flag counts as no echo too.
+    po2, pe2 = sonar_evidence(MODEL, POSE, 5.0, False, SPEC).dense(SPEC)
+    np.testing.assert_array_equal(pe2, pe)
+    assert po2.max() == 0
+    skip = SonarModel(no_echo="skip")
+    assert sonar_evidence(skip, POSE, 5.0, True, SPEC).phi_o.size == 0
+
+
+def test_epsilon_clamped_to_one_cell():
+    fine = SonarModel(epsilon=0.001)
+    assert fine.epsilon_for(SPEC) == RES
+    ev = sonar_evidence(fine, POSE, 1.234, False, SPEC)
+    assert ev.phi_o.max() > 0  # the band still holds cell centres
+
+
+@pytest.mark.parametrize("bad", [float("nan"), -0.5, float("inf")])
+def test_bad_ranges_rejected(bad):
+    with pytest.raises(ValueError, match="range"):
+        sonar_evidence(MODEL, POSE, bad, False, SPEC)
+    scan = SonarScan([1.0, bad], [POSE, POSE], MODEL.aperture, 0.1, 5.0,
+                     no_echo=[False, False])
+    g = BayesGrid(SPEC)
+    d = DSGrid(SPEC)
+    with pytest.raises(ValueError, match="sonar range 1"):
+        g.update_scan(scan, MODEL)
+    with pytest.raises(ValueError, match="sonar range 1"):
+        d.update_scan(scan, MODEL)
+    assert not g.observed.any()
+    assert not d.observed.any()
+
+
+@pytest.mark.parametrize("kw", [dict(aperture=0.0), dict(aperture=4.0), dict(epsilon=0.0),
+                                dict(min_range=6.0), dict(m_max=1.0), dict(r_ref=0.0),
+                                dict(no_echo="clear"), dict(no_echo_weight=0.0),
+                                dict(epsilon=float("nan"))])
+def test_bad_model(kw):
+    with pytest.raises(ValueError, match="SonarModel"):
+        SonarModel(**kw)
+
+
+def test_bad_pose():
+    with pytest.raises(ValueError, match="pose"):
+        sonar_evidence(MODEL, (0.0, np.nan, 0.0), 1.0, False, SPEC)
+
+
+def test_pose_off_grid_is_clipped_not_wrapped():
+    # Evaluate on a big grid, then on a sub-grid that the sensor lies outside of:
+    # the sub-grid must equal the crop (nothing wrapped to the far side).
+    big = GridSpec(origin=(-4.0, -4.0), resolution=RES, shape=(160, 160))
+    sub = GridSpec(origin=(-2.0, -3.0), resolution=RES, shape=(60, 100))  # rows 20:80, cols 40:140
+    pose = (-2.6, -1.1, 0.2)  # left of `sub`, looking into it
+    po_b, pe_b = sonar_evidence(MODEL, pose, 3.0, False, big).dense(big)
+    ev = sonar_evidence(MODEL, pose, 3.0, False, sub)
+    po_s, pe_s = ev.dense(sub)
+    np.testing.assert_array_equal(po_s, po_b[20:80, 40:140])
+    np.testing.assert_array_equal(pe_s, pe_b[20:80, 40:140])
+    assert po_s.max() > 0
+    # Facing away from the grid: nothing at all.
+    ev = sonar_evidence(MODEL, (-2.6, -1.1, math.pi), 3.0, False, sub)
+    assert ev.touched.sum() == 0
+    # Far away: empty window, no overflow.
+    assert sonar_evidence(MODEL, (1e12, -1e12, 1.0), 3.0, False, sub).phi_o.size == 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    x=st.floats(-5.0, 5.0), y=st.floats(-5.0, 5.0), th=st.floats(-7.0, 7.0),
+    r=st.floats(0.0, 6.0), no_echo=st.booleans(),
+    aperture=st.sampled_from([0.2, math.radians(25), 1.2]),
+)
+def test_window_kernel_matches_dense_numpy(x, y, th, r, no_echo, aperture):
+    model = SonarModel(aperture=aperture, max_range=3.0)
+    ev = sonar_evidence(model, (x, y, th), r, no_echo, SPEC)
+    po, pe = ev.dense(SPEC)
+    ro, re = sonar_evidence_dense(model, (x, y, th), r, no_echo, SPEC)
+    np.testing.assert_allclose(po, ro, atol=2e-6)
+    np.testing.assert_allclose(pe, re, atol=2e-6)
+    assert np.all(po + pe <= 1.0)
+    assert np.all(po <= model.m_max)
+    assert np.all(pe <= model.m_max)
+
+
+def test_scan_path_equals_cell_path():
+    """update_scan (fused numba pass) == update_cells with each beam's evidence, bit for bit."""
+    rng = np.random.default_rng(3)
+    poses = np.column_stack([rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6), rng.uniform(-3, 3, 6)])
+    ranges = rng.uniform(0.05, 3.0, 6)
+    no_echo = np.array([False, False, True, False, False, False])
+    scan = SonarScan(ranges, poses, MODEL.aperture, 0.1, 5.0, no_echo=no_echo)
+    b1, d1 = BayesGrid(SPEC), DSGrid(SPEC)
+    b1.update_scan(scan, MODEL)
+    d1.update_scan(scan, MODEL)
+    b2, d2 = BayesGrid(SPEC), DSGrid(SPEC)
+    for i in range(6):
+        ev = sonar_evidence(MODEL, poses[i], ranges[i], no_echo[i], SPEC).to_cells(SPEC)
+        b2.update_cells(ev)
+        d2.update_cells(ev)
+    np.testing.assert_array_equal(b1.log_odds, b2.log_odds)
+    np.testing.assert_array_equal(d1.masses, d2.masses)
+    np.testing.assert_array_equal(d1.conflict, d2.conflict)
+    np.testing.assert_array_equal(b1.observed, d2.observed)
+    assert b1.observed.any()

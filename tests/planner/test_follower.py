@@ -1,0 +1,99 @@
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner import FollowerConfig, PathFollower
+
+
+def simulate(follower, pose, dt=0.05, t_max=120.0):
+    """Integrate a unicycle exactly (arcs) under the follower's commands."""
+    x, y, th = pose
+    cfg = follower.config
+    poses, cmds = [], []
+    for _ in range(int(t_max / dt)):
+        v, w = follower.command((x, y, th))
+        cmds.append((v, w))
+        if follower.reached:
+            break
+        if abs(w) < 1e-9:
+            x += v * dt * math.cos(th)
+            y += v * dt * math.sin(th)
+        else:
+            x += v / w * (math.sin(th + w * dt) - math.sin(th))
+            y -= v / w * (math.cos(th + w * dt) - math.cos(th))
+        th += w * dt
+        poses.append((x, y, th))
+    cmds = np.array(cmds)
+    assert np.all(np.abs(cmds[:, 0]) <= cfg.max_v + 1e-12)
+    assert np.all(np.abs(cmds[:, 1]) <= cfg.max_omega + 1e-12)
+    assert np.all(cmds[:, 0] >= 0)
+    return np.array(poses), cmds
+
+
+def cross_track(points, path):
+    dense = np.vstack(
+        [np.linspace(a, b, 20, endpoint=False) for a, b in itertools.pairwise(path)] + [path[-1:]]
+    )
+    return np.hypot(
+        points[:, None, 0] - dense[None, :, 0], points[:, None, 1] - dense[None, :, 1]
+    ).min(1)
+
+
+def test_follows_curved_path_to_goal():
+    # A quarter circle of radius 2 m then a straight leg.
+    t = np.linspace(0, math.pi / 2, 40)
+    arc = np.column_stack([2 * np.sin(t), 2 - 2 * np.cos(t)])
+    path = np.vstack([arc, [[2.0, 2.0 + s] for s in np.linspace(0.1, 2.0, 20)]])
+    cfg = FollowerConfig(lookahead=0.4, max_v=0.5, max_omega=1.0, goal_tolerance=0.1)
+    fol = PathFollower(path, cfg)
+    poses, _ = simulate(fol, (0.0, 0.0, 0.0))
+    assert fol.reached
+    assert np.hypot(*(poses[-1, :2] - path[-1])) <= cfg.goal_tolerance + cfg.max_v * 0.05
+    assert cross_track(poses[:, :2], path).max() < 0.15
+    assert fol.command(poses[-1]) == (0.0, 0.0)
+
+
+def test_turns_in_place_when_facing_away():
+    fol = PathFollower([[0.0, 0.0], [2.0, 0.0]], FollowerConfig(turn_in_place=1.0))
+    v, w = fol.command((0.0, 0.0, math.pi))  # facing backwards
+    assert v == 0.0
+    assert w != 0.0
+    poses, _ = simulate(fol, (0.0, 0.0, math.pi))
+    assert fol.reached
+    assert poses[:, 0].min() > -0.2  # it turned before driving
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    gx=st.floats(-4, 4),
+    gy=st.floats(-4, 4),
+    th=st.floats(-math.pi, math.pi),
+)
+def test_reaches_any_goal_from_any_heading(gx, gy, th):
+    path = np.array([[0.0, 0.0], [gx / 2, gy / 2 + 0.5], [gx, gy]])
+    fol = PathFollower(path)
+    simulate(fol, (0.0, 0.0, th), t_max=200.0)
+    assert fol.reached
+
+
+def test_reset_and_bad_inputs():
+    fol = PathFollower([[0.0, 0.0], [1.0, 0.0]])
+    simulate(fol, (0.0, 0.0, 0.0))
+    assert fol.reached
+    fol.reset([[1.0, 0.0], [1.0, 1.0]])
+    assert not fol.reached
+    assert fol.command((1.0, 0.0, math.pi / 2))[0] > 0
+    with pytest.raises(ValueError, match="path"):
+        PathFollower(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="NaN"):
+        PathFollower([[0.0, np.nan]])
+    with pytest.raises(ValueError, match="pose"):
+        fol.command((0.0, 0.0))
+    with pytest.raises(ValueError, match="max_v"):
+        FollowerConfig(max_v=0.0)
+    with pytest.raises(ValueError, match="lookahead"):
+        FollowerConfig(lookahead=-1.0)

@@ -1,0 +1,116 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.sparse import lil_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from fusion import GridSpec
+from planner import FieldConfig, PotentialField, astar, astar_length, navigation_function
+
+NB8 = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
+
+
+def reference_graph(free, res):
+    """8-connected graph built cell by cell, independently of planner.grid_graph."""
+    h, w = free.shape
+    g = lil_matrix((h * w, h * w))
+    for r in range(h):
+        for c in range(w):
+            if not free[r, c]:
+                continue
+            for dr, dc in NB8:
+                rr, cc = r + dr, c + dc
+                if 0 <= rr < h and 0 <= cc < w and free[rr, cc]:
+                    g[r * w + c, rr * w + cc] = res * math.hypot(dr, dc)
+    return g.tocsr()
+
+
+def test_astar_hand_computed_empty_grid():
+    spec = GridSpec((0.0, 0.0), 1.0, (5, 7))
+    cfg = FieldConfig(robot_radius=0.0)
+    # From cell (0, 0) to cell (2, 6): 2 diagonal moves, 4 straight ones.
+    p = astar(np.zeros(spec.shape), spec, (0.5, 0.5), (6.5, 2.5), config=cfg)
+    assert astar_length(np.zeros(spec.shape), spec, (0.5, 0.5), (6.5, 2.5), config=cfg) == (
+        pytest.approx(2 * math.sqrt(2) + 4)
+    )
+    np.testing.assert_allclose(p[0], (0.5, 0.5))
+    np.testing.assert_allclose(p[-1], (6.5, 2.5))
+    assert np.all(np.abs(np.diff(p, axis=0)) <= 1.0 + 1e-12)
+
+
+def test_astar_hand_computed_wall():
+    # A wall in column 3, rows 0..3 of a 5x7 grid: the path must go over row 4.
+    spec = GridSpec((0.0, 0.0), 1.0, (5, 7))
+    m = np.zeros(spec.shape)
+    m[0:4, 3] = 1.0
+    cfg = FieldConfig(robot_radius=0.0)
+    f = PotentialField(m, spec, cfg)
+    # With robot radius 0 the step margin still bans cells touching the wall diagonally?
+    # No: margin = sqrt(0.25 + 0.5) - 0.5 = 0.366 < 0.5 (a cell next to the wall has rho 0.5).
+    assert f.free[4, 3]
+    assert f.free[0, 2]
+    # (0,0) -> (0,6): up 4 rows and down again around the wall's top at row 4:
+    # (0,0)→(3,0)... shortest: diagonal to (4,3)? hand count: from (0,0) to (4,3) needs
+    # 4 rows, 3 cols: 3 diagonals + 1 straight; then to (0,6): 3 diagonals + 1 straight.
+    want = 2 * (3 * math.sqrt(2) + 1)
+    got = astar_length(m, spec, (0.5, 0.5), (6.5, 0.5), config=cfg)
+    assert got == pytest.approx(want)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 100_000), density=st.floats(0.0, 0.35))
+def test_astar_equals_dijkstra(seed, density):
+    rng = np.random.default_rng(seed)
+    spec = GridSpec((-1.0, 2.0), 0.2, (14, 17))
+    occ = rng.random(spec.shape) < density
+    cfg = FieldConfig(robot_radius=0.0)
+    f = PotentialField(occ, spec, cfg)
+    free_cells = np.argwhere(f.free)
+    if len(free_cells) < 2:
+        return
+    a, b = free_cells[rng.choice(len(free_cells), 2, replace=False)]
+    s = spec.cell_to_world(*a)
+    g = spec.cell_to_world(*b)
+    w = spec.shape[1]
+    ref = dijkstra(reference_graph(f.free, spec.resolution), indices=a[0] * w + a[1])[
+        b[0] * w + b[1]
+    ]
+    got = astar_length(occ, spec, s, g, config=cfg)
+    if np.isinf(ref):
+        assert astar(occ, spec, s, g, config=cfg) is None
+    else:
+        assert got == pytest.approx(ref, rel=1e-12)
+        p = astar(f, spec, s, g)
+        cells = np.column_stack(spec.world_to_cell(p[:, 0], p[:, 1]))
+        assert f.free[cells[:, 0], cells[:, 1]].all()
+        assert np.abs(np.diff(cells, axis=0)).max() <= 1
+
+
+def test_astar_none_when_blocked_or_outside():
+    spec = GridSpec((0.0, 0.0), 0.1, (20, 20))
+    m = np.zeros(spec.shape)
+    m[:, 10] = 1.0
+    assert astar(m, spec, (0.5, 0.5), (1.5, 0.5)) is None  # wall splits the map
+    assert astar(m, spec, (1.05, 0.5), (0.5, 0.5)) is None  # start in the wall
+    assert astar(m, spec, (-0.5, 0.5), (0.5, 0.5)) is None
+    assert astar_length(m, spec, (0.5, 0.5), (1.5, 0.5)) == math.inf
+
+
+def test_navigation_function_has_no_local_minima():
+    rng = np.random.default_rng(5)
+    spec = GridSpec((0.0, 0.0), 0.1, (30, 30))
+    occ = rng.random(spec.shape) < 0.15
+    f = PotentialField(occ, spec, FieldConfig(robot_radius=0.0))
+    goal = tuple(np.argwhere(f.free)[0])
+    nav = navigation_function(f.free, spec, goal)
+    assert nav[goal] == 0.0
+    h, w = spec.shape
+    for r, c in np.argwhere(np.isfinite(nav)):
+        if (r, c) == goal:
+            continue
+        nb = [nav[r + dr, c + dc] for dr, dc in NB8 if 0 <= r + dr < h and 0 <= c + dc < w]
+        assert min(nb) < nav[r, c]
+    assert np.all(np.isinf(nav[~f.free]))

@@ -1,0 +1,190 @@
+import time
+
+import numpy as np
+import pytest
+from planner_helpers import box, brute_clearance
+
+from fusion import GridSpec
+from planner import (
+    FieldConfig,
+    PlannerConfig,
+    PlanStatus,
+    PotentialField,
+    path_length,
+    path_metrics,
+    plan,
+)
+
+R = 0.25
+
+
+def assert_clear(path, occ, spec, radius=R):
+    """Every path point and the segments between them keep clearance >= radius."""
+    from planner.metrics import densify
+
+    d = densify(path, 0.25 * spec.resolution)
+    assert brute_clearance(d, occ, spec).min() >= radius
+
+
+def u_trap(spec):
+    m = np.zeros(spec.shape)
+    m[0, :] = m[-1, :] = m[:, 0] = m[:, -1] = 1.0
+    box(m, spec, 5.9, 2.5, 6.1, 7.5)  # closed end, facing the goal
+    box(m, spec, 3.0, 2.4, 6.1, 2.6)  # arms
+    box(m, spec, 3.0, 7.4, 6.1, 7.6)
+    return m
+
+
+def test_open_room_is_straight(room):
+    m, spec = room
+    start, goal = np.array([2.0, 3.0]), np.array([8.0, 6.5])
+    res = plan(m, spec, start, goal)
+    assert res.reached
+    assert res.status == "reached"
+    assert res.escapes == 0
+    straight = np.hypot(*(goal - start))
+    assert path_length(res.path) <= 1.02 * straight
+    np.testing.assert_allclose(res.path[0], start)
+    assert np.hypot(*(res.path[-1] - goal)) <= PlannerConfig().tolerance
+    # Straight: every point within a cell of the start-goal line.
+    d = goal - start
+    rel = res.path - start
+    off = np.abs(d[0] * rel[:, 1] - d[1] * rel[:, 0]) / np.hypot(*d)
+    assert off.max() < spec.resolution
+
+
+def test_wall_passed_with_clearance(room):
+    m, spec = room
+    box(m, spec, 4.9, 1.5, 5.1, 7.0)
+    occ = m > 0.5
+    res = plan(m, spec, (2.0, 4.3), (8.0, 4.0))
+    assert res.reached
+    assert_clear(res.path, occ, spec)
+    pm = path_metrics(res.path, occ, spec, robot_radius=R)
+    assert not pm["collides"]
+    assert pm["min_clearance_m"] >= R
+    # It went round the wall's free end (y > 7) or under its lower end (y < 1.5).
+    assert (res.path[:, 1].max() > 7.0 + R) or (res.path[:, 1].min() < 1.5 - R)
+
+
+@pytest.mark.parametrize("escape", [False, True])
+def test_every_point_outside_inflated_obstacles(room, escape):
+    m, spec = room
+    rng = np.random.default_rng(3)
+    for _ in range(12):
+        x, y = rng.uniform(1.0, 9.0, 2)
+        box(m, spec, x, y, x + 0.3, y + 0.3)
+    occ = m > 0.5
+    cfg = PlannerConfig(escape=escape)
+    f = PotentialField(m, spec, cfg.field)
+    n_reached = 0
+    for _ in range(6):
+        while True:
+            s, g = rng.uniform(0.5, 9.5, (2, 2))
+            if f.rho_at(*s) > 0.05 and f.rho_at(*g) > 0.05:
+                break
+        res = plan(m, spec, s, g, cfg, field=f)
+        n_reached += res.reached
+        assert_clear(res.path, occ, spec)
+    if escape:
+        assert n_reached == 6
+
+
+def test_u_trap_plain_descent_stalls_escape_reaches():
+    spec = GridSpec((0.0, 0.0), 0.1, (100, 100))
+    m = u_trap(spec)
+    start, goal = (4.5, 5.0), (8.5, 5.0)
+    plain = plan(m, spec, start, goal, PlannerConfig(escape=False))
+    assert plain.status in (PlanStatus.LOCAL_MINIMUM, PlanStatus.OSCILLATION)
+    assert plain.escapes == 0
+    assert not plain.reached
+    # It stalled in the mouth of the trap, in front of the closed end.
+    end = plain.path[-1]
+    assert 4.5 <= end[0] < 5.9
+    assert 2.6 < end[1] < 7.4
+    esc = plan(m, spec, start, goal)
+    assert esc.reached
+    assert esc.escapes >= 1
+    assert_clear(esc.path, m > 0.5, spec)
+    # Same seed, same path; the nav fallback alone also gets out.
+    again = plan(m, spec, start, goal)
+    np.testing.assert_array_equal(esc.path, again.path)
+    nav = plan(m, spec, start, goal, PlannerConfig(max_random_escapes=0))
+    assert nav.reached
+    assert nav.escapes == 1
+
+
+def test_no_route_fails_fast(room):
+    m, spec = room
+    box(m, spec, 6.0, 6.0, 8.0, 8.0)
+    box(m, spec, 6.4, 6.4, 7.6, 7.6, value=0.0)  # a hollow box around the goal
+    for cfg in (PlannerConfig(escape=False), PlannerConfig(), PlannerConfig(max_steps=500)):
+        t0 = time.perf_counter()
+        res = plan(m, spec, (2.0, 2.0), (7.0, 7.0), cfg)
+        assert time.perf_counter() - t0 < 3.0
+        assert not res.reached
+        assert res.status in (
+            PlanStatus.LOCAL_MINIMUM,
+            PlanStatus.OSCILLATION,
+            PlanStatus.BUDGET_EXHAUSTED,
+        )
+        assert len(res.path) <= cfg.max_steps + 1
+
+
+def test_budget_exhausted(room):
+    m, spec = room
+    res = plan(m, spec, (1.0, 1.0), (9.0, 9.0), PlannerConfig(max_steps=10))
+    assert res.status is PlanStatus.BUDGET_EXHAUSTED
+    assert len(res.path) == 11
+    np.testing.assert_allclose(np.hypot(*np.diff(res.path, axis=0).T), spec.resolution)
+
+
+def test_step_length(room):
+    m, spec = room
+    res = plan(m, spec, (2.0, 2.0), (7.0, 2.0), PlannerConfig(step=0.25, tolerance=0.05))
+    assert res.reached
+    steps = np.hypot(*np.diff(res.path, axis=0).T)
+    assert np.all(steps <= 0.25 + 1e-12)
+    np.testing.assert_allclose(steps[:-1], 0.25)
+
+
+def test_statuses_for_bad_endpoints(room):
+    m, spec = room
+    box(m, spec, 4.0, 4.0, 5.0, 5.0)
+    cases = [
+        ((-1.0, 5.0), (8.0, 8.0), PlanStatus.OUTSIDE_MAP),
+        ((2.0, 2.0), (8.0, 10.5), PlanStatus.OUTSIDE_MAP),
+        ((4.5, 4.5), (8.0, 8.0), PlanStatus.START_BLOCKED),
+        ((5.1, 4.5), (8.0, 8.0), PlanStatus.START_BLOCKED),  # within the robot radius
+        ((2.0, 2.0), (4.5, 4.5), PlanStatus.GOAL_BLOCKED),
+        ((2.0, 2.0), (0.05, 5.0), PlanStatus.GOAL_BLOCKED),  # inside the border wall
+    ]
+    for s, g, want in cases:
+        res = plan(m, spec, s, g)
+        assert res.status is want, (s, g)
+        assert not res.reached
+        assert res.path.shape == (1, 2)
+
+
+def test_bad_inputs_raise(room):
+    m, spec = room
+    with pytest.raises(ValueError, match="start"):
+        plan(m, spec, (np.nan, 1.0), (2.0, 2.0))
+    with pytest.raises(ValueError, match="goal"):
+        plan(m, spec, (1.0, 1.0), (2.0, 2.0, 3.0))
+    bad = m.copy()
+    bad[5, 5] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        plan(bad, spec, (2.0, 2.0), (3.0, 3.0))
+    with pytest.raises(ValueError, match="shape"):
+        plan(m[:, :50], spec, (2.0, 2.0), (3.0, 3.0))
+    with pytest.raises(ValueError, match="xi"):
+        PlannerConfig(field=FieldConfig(xi=0.0))
+    with pytest.raises(ValueError, match="eta"):
+        PlannerConfig(field=FieldConfig(eta=-1.0))
+    for kw in ({"step": 0.0}, {"max_steps": 0}, {"tolerance": -1.0}, {"walk_length": -1}):
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            PlannerConfig(**kw)
+    f = PotentialField(m, spec, FieldConfig(robot_radius=0.1))
+    with pytest.raises(ValueError, match="FieldConfig"):
+        plan(m, spec, (2.0, 2.0), (3.0, 3.0), field=f)

@@ -10,7 +10,7 @@
 <mujoco model="sonarsift_office_scene">
   <include file="office.xml"/>
 
-  <option timestep="0.005" integrator="implicitfast"/>
+  <option timestep="0.01" integrator="implicitfast"/>
 
   <asset>
     <model name="pioneer" file="pioneer.xml"/>

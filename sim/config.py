@@ -50,7 +50,11 @@ class WorldConfig:
     max_angular_speed : float
         Limit on the commanded turn rate ``|ω|``, rad/s (> 0).
     timestep : float
-        Physics timestep, seconds, in (0, 0.01].
+        Physics timestep, seconds, in (0, 0.01]. The default 10 ms keeps the
+        forward/turn accuracy tests within 2 % (implicitfast integrator) and
+        halves the physics cost against 5 ms, which is what lets the world run
+        at a real-time factor above 200 with the sonar at 10 Hz
+        (``benchmarks/bench_world.py``).
     """
 
     sonar_aperture_deg: float = 25.0
@@ -71,7 +75,7 @@ class WorldConfig:
     camera_mount_height: float = 0.4
     max_linear_speed: float = 0.75
     max_angular_speed: float = 1.5
-    timestep: float = 0.005
+    timestep: float = 0.01
 
     def __post_init__(self) -> None:
         def finite(name: str) -> float:

@@ -264,7 +264,7 @@ def make_world(
     _check_static(spec, scene_name)
     _add_floor_and_light(spec, scene_name)
     spec.option.timestep = config.timestep
-    # implicitfast integrates the velocity actuators' damping implicitly: stable at 5 ms.
+    # implicitfast integrates the velocity actuators' damping implicitly: stable up to 10 ms.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     glob = spec.visual.global_
     glob.offwidth = max(int(glob.offwidth), config.camera_width)

@@ -112,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--quick", action="store_true", help="fewer repeats")
     f.add_argument("--only", nargs="+", metavar="PART",
                    help="parts to run: world fusion stereo planner env")
+    f.add_argument("--timeout", type=float, default=300.0,
+                   help="seconds per benchmark module before it is reported as failed "
+                        "(default 300)")
     f.set_defaults(func=_cmd_perf)
 
     rec = sub.add_parser("record", help="record a survey drive to an .npz",
@@ -162,7 +165,9 @@ def _cmd_bench(a) -> int:
 def _cmd_perf(a) -> int:
     from .perf import perf
 
-    perf(quick=a.quick, only=a.only)
+    if not a.timeout > 0:
+        raise ValueError(f"--timeout must be > 0, got {a.timeout}")
+    perf(quick=a.quick, only=a.only, timeout=a.timeout)
     return 0
 
 

@@ -8,7 +8,9 @@ A module that is missing or fails prints one line saying so; the others still ru
 from __future__ import annotations
 
 import importlib
+import json
 import math
+import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -46,8 +48,28 @@ def format_table(rows: Sequence[dict]) -> str:
     return "\n".join(out)
 
 
+def _run_isolated(name: str, quick: bool, timeout: float) -> list[dict]:
+    """Run one module's ``run(quick)`` in a fresh interpreter, so a hang or a crash stays there."""
+    code = ("import json, sys, importlib\n"
+            f"m = importlib.import_module('benchmarks.{name}')\n"
+            f"rows = m.run(quick={bool(quick)})\n"
+            "sys.stdout.write('\\n@@ROWS@@' + json.dumps(rows, default=float))\n")
+    try:
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise TimeoutError(f"no result within {timeout:.0f} s") from None
+    if res.returncode != 0 or "@@ROWS@@" not in res.stdout:
+        tail = (res.stderr.strip().splitlines() or [f"exit status {res.returncode}"])[-1]
+        if "ModuleNotFoundError" in res.stderr and f"benchmarks.{name}" in res.stderr:
+            raise ImportError(tail)
+        raise RuntimeError(tail)
+    return json.loads(res.stdout.rsplit("@@ROWS@@", 1)[1])
+
+
 def perf(*, quick: bool = False, only: Sequence[str] | None = None,
-         modules: Sequence[str] = BENCH_MODULES, stream: TextIO | None = None) -> list[dict]:
+         modules: Sequence[str] = BENCH_MODULES, stream: TextIO | None = None,
+         isolate: bool = True, timeout: float = 300.0) -> list[dict]:
     """Run the benchmark modules and print their rows as one table to ``stream``.
 
     Parameters
@@ -58,6 +80,11 @@ def perf(*, quick: bool = False, only: Sequence[str] | None = None,
         Part names (``world``, ``fusion``, ...) or module names to run.
     modules : sequence of str
         Module names under ``benchmarks``.
+    isolate : bool
+        Run each module in its own interpreter with ``timeout`` seconds, so a
+        module that hangs or crashes (e.g. no GL) costs one line, not the table.
+    timeout : float
+        Seconds per module when isolated.
 
     Returns
     -------
@@ -71,17 +98,19 @@ def perf(*, quick: bool = False, only: Sequence[str] | None = None,
         part = name.removeprefix("bench_")
         if only and part not in only and name not in only:
             continue
+        t0 = time.perf_counter()
         try:
-            mod = importlib.import_module(f"benchmarks.{name}")
+            if isolate:
+                got = _run_isolated(name, quick, timeout)
+            else:
+                mod = importlib.import_module(f"benchmarks.{name}")
+                if not callable(getattr(mod, "run", None)):
+                    notes.append(f"{name}: has no run(quick) function")
+                    continue
+                got = mod.run(quick=quick)
         except ImportError as exc:
             notes.append(f"{name}: not available ({type(exc).__name__}: {exc})")
             continue
-        if not callable(getattr(mod, "run", None)):
-            notes.append(f"{name}: has no run(quick) function")
-            continue
-        t0 = time.perf_counter()
-        try:
-            got = mod.run(quick=quick)
         except Exception as exc:  # one broken benchmark must not hide the others
             notes.append(f"{name}: failed ({type(exc).__name__}: {exc})")
             continue

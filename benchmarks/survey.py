@@ -337,7 +337,7 @@ def sonar_model_for(cfg, resolution: float):
 
 def mapper_settings(mapper) -> dict:
     """JSON-able settings of a Mapper (to rebuild an identical one on replay)."""
-    out: dict[str, Any] = {"t_o": float(getattr(mapper, "t_o", 0.6))}
+    out: dict[str, Any] = {"t_o": float(mapper.t_o)}
     for name in ("sonar_model", "stereo_config"):
         obj = getattr(mapper, name, None)
         if obj is not None and dataclasses.is_dataclass(obj):

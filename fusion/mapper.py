@@ -40,7 +40,13 @@ class Mapper:
     stereo_config : StereoConfig, optional
         Passed to ``fusion.stereo`` (``None``: its defaults).
     t_o : float
-        Threshold of eq. (4) for the Bayes fusion, ½ < T_o ≤ 1.
+        Threshold of eq. (4) for the Bayes fusion, ½ < T_o ≤ 1. The paper gives no
+        value; the default 0.9 means "one sensor is at least 90 % sure" before
+        rule 1 declares the cell occupied. With the grids clamped to
+        P ≤ 0.97 (OctoMap), T_o ≥ 0.97 would disable rule 1, while a low T_o
+        such as 0.6 turns every faint hint of either sensor into certainty
+        (on the built-in office survey it raised the fused map's Brier score
+        from 0.28 to 0.33; see docs/fusion.md).
     """
 
     def __init__(
@@ -49,7 +55,7 @@ class Mapper:
         *,
         sonar_model: SonarModel | None = None,
         stereo_config: StereoConfig | None = None,
-        t_o: float = 0.6,
+        t_o: float = 0.9,
     ) -> None:
         if not isinstance(spec, GridSpec):
             raise ValueError(f"Mapper needs a GridSpec, got {type(spec).__name__}")

@@ -20,6 +20,10 @@ class WorldConfig:
         Blind zone μ and maximum range R_max, metres, ``0 <= μ < R_max``.
     sonar_rays : int
         Rays in each cone's horizontal fan, spread evenly from −Ψ/2 to +Ψ/2 (1: the axis only).
+        The default 13 spaces them ≈2° apart at Ψ = 25°: with 7 (≈4°) a door
+        frame seen end-on at 1.5 m slipped between rays, so the first echo
+        came from behind it and the inverse model cleared cells inside it.
+        ``mj_multiRay``'s cost is mostly per call, not per ray.
     sonar_elevations_deg : tuple of float
         Elevation angles of the fan, degrees; each within ±Ψ/2. The default, one
         horizontal fan, keeps the floor out of the cones.
@@ -60,7 +64,7 @@ class WorldConfig:
     sonar_aperture_deg: float = 25.0
     sonar_min_range: float = 0.1
     sonar_max_range: float = 5.0
-    sonar_rays: int = 7
+    sonar_rays: int = 13
     sonar_elevations_deg: tuple[float, ...] = (0.0,)
     sonar_height: float = 0.2
     truth_band: float = 0.1

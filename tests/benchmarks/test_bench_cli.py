@@ -139,7 +139,7 @@ def test_perf_tolerates_missing_and_failing_modules(monkeypatch):
     monkeypatch.setitem(sys.modules, "benchmarks.bench_fake_bad", bad)
     buf = io.StringIO()
     rows = perf(quick=True, modules=["bench_fake_good", "bench_does_not_exist", "bench_fake_bad"],
-                stream=buf)
+                stream=buf, isolate=False)
     text = buf.getvalue()
     assert [r["what"] for r in rows] == ["thing per call"]
     assert "thing per call" in text
@@ -148,6 +148,13 @@ def test_perf_tolerates_missing_and_failing_modules(monkeypatch):
     assert "100" in text
     assert "bench_does_not_exist: not available" in text
     assert "bench_fake_bad: failed (RuntimeError: no GL here)" in text
+
+
+def test_perf_isolated_reports_a_missing_module_in_one_line():
+    buf = io.StringIO()
+    rows = perf(modules=["bench_does_not_exist"], stream=buf, timeout=60)
+    assert rows == []
+    assert "bench_does_not_exist: not available" in buf.getvalue()
 
 
 def test_map_metrics_on_hand_made_maps():

@@ -140,8 +140,8 @@ def run(quick: bool = False) -> list[dict]:
             rates.append(2 * len(batch) / (time.perf_counter() - t0))
     finally:
         envs.close()
-    rows.append(_row("AsyncVectorEnv 2 workers, stereo + SIFT every step, total", statistics.median(rates),
-                     None, "reported (2 cores)"))
+    rows.append(_row("AsyncVectorEnv 2 workers, stereo + SIFT every step, total",
+                     statistics.median(rates), None, "reported (2 cores)"))
     return rows
 
 
@@ -154,7 +154,8 @@ def main() -> None:
     for r in rows:
         ref = "" if r["reference"] is None else f"{r['reference']:.1f}"
         ratio = "" if r["ratio"] is None else f"{r['ratio']:.2f}"
-        print(f"{r['what']:62s} {r['value']:10.1f} {r['unit']:8s} {ref:>10s} {ratio:>6s}  {r['target']}")
+        print(f"{r['what']:62s} {r['value']:10.1f} {r['unit']:8s} {ref:>10s} {ratio:>6s}  "
+              f"{r['target']}")
 
 
 if __name__ == "__main__":

@@ -13,15 +13,13 @@ def assets_dir() -> Path:
     An installed sonarsift ships ``assets/`` as the package ``sim.assets``
     (see pyproject); a source checkout has it at the repository root.
     """
-    try:
-        from importlib.resources import files
-
-        here = Path(str(files("sim.assets")))
-        if (here / "pioneer.xml").is_file():
-            return here
-    except (ModuleNotFoundError, TypeError):
-        pass
-    return Path(__file__).resolve().parent.parent / "assets"
+    here = Path(__file__).resolve().parent
+    # Installed: site-packages/sim/assets. (importlib.resources.files would hand
+    # back a MultiplexedPath here, as sim.assets has no __init__.py.)
+    installed = here / "assets"
+    if (installed / "pioneer.xml").is_file():
+        return installed
+    return here.parent / "assets"
 
 
 def asset_path(name: str) -> Path:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import gymnasium as gym
@@ -118,14 +118,14 @@ class OfficeNavEnv(gym.Env):
 
     A ``Dict``:
 
-    | Key       | Shape                    | Dtype   | Meaning                                                        |
-    |-----------|--------------------------|---------|----------------------------------------------------------------|
-    | "sonar"   | (16,)                    | float32 | ranges in [0, R_max] m; no echo reads R_max                    |
-    | "pose"    | (3,)                     | float32 | true robot pose (x, y, θ), world frame, θ in [-π, π]           |
-    | "goal"    | (2,)                     | float32 | goal in the robot frame (x forward, y left), metres            |
-    | "map"     | (map_size, map_size)     | float32 | egocentric crop of the selected fused map, values in [0, 1]    |
-    | "left"    | (H, W, 3)                | uint8   | left camera image (only with ``camera_obs=True``)              |
-    | "right"   | (H, W, 3)                | uint8   | right camera image (only with ``camera_obs=True``)             |
+    | Key     | Shape                | Dtype   | Meaning                                        |
+    |---------|----------------------|---------|------------------------------------------------|
+    | "sonar" | (16,)                | float32 | ranges in [0, R_max] m; no echo reads R_max    |
+    | "pose"  | (3,)                 | float32 | true pose (x, y, θ), world frame, θ in [-π, π] |
+    | "goal"  | (2,)                 | float32 | goal in the robot frame (x fwd, y left), m     |
+    | "map"   | (map_size, map_size) | float32 | egocentric crop of the selected fused map      |
+    | "left"  | (H, W, 3)            | uint8   | left image (only with ``camera_obs=True``)     |
+    | "right" | (H, W, 3)            | uint8   | right image (only with ``camera_obs=True``)    |
 
     The map crop is P(occupied) of the Bayes fused map (``fusion="bayes"``)
     or the pignistic probability BetP(o) of the DS fused map (``fusion="ds"``),
@@ -173,38 +173,40 @@ class OfficeNavEnv(gym.Env):
 
     ## Arguments
 
-    | Argument            | Default      | Meaning                                                                 |
-    |---------------------|--------------|-------------------------------------------------------------------------|
-    | ``scene``           | ``"office"`` | ``"office"``, ``"random"`` (new layout each reset) or an MJCF path      |
-    | ``fusion``          | ``"bayes"``  | map observed and planned on: ``"bayes"`` or ``"ds"``                    |
-    | ``use_sift``        | ``True``     | feed SIFT stereo landmarks into both maps                               |
-    | ``stereo_every``    | ``1``        | a stereo frame every k ≥ 1 steps (with ``use_sift``)                    |
-    | ``camera_obs``      | ``False``    | add "left"/"right" images (rendered every step) to the observation      |
-    | ``map_size``        | ``64``       | side of the egocentric crop, cells (≥ 2)                                |
-    | ``map_resolution``  | ``0.1``      | cell size of the maps and of the crop, metres                           |
-    | ``range_sigma_rel`` | ``None``     | sonar range noise σ/r; None keeps ``world_config``'s value              |
-    | ``dropout_prob``    | ``None``     | probability a sonar reading drops out; None keeps ``world_config``'s    |
-    | ``specular_prob``   | ``None``     | probability of a specular miss; None keeps ``world_config``'s           |
-    | ``world_config``    | ``None``     | a ``sim.WorldConfig`` (None: defaults)                                  |
-    | ``control_dt``      | ``0.1``      | simulated seconds per step                                              |
-    | ``metrics_every``   | ``50``       | map metrics in ``info`` every n ≥ 1 steps                               |
-    | ``goal_tolerance``  | ``0.3``      | success radius around the goal, metres                                  |
-    | ``robot_radius``    | ``0.3``      | clearance of start/goal and the autopilot's inflation, metres (the      |
-    |                     |              | chassis' circumscribed radius: 0.30 m)                                  |
-    | ``min_goal_distance``| ``2.0``     | drawn goals at least this far from the start where possible, metres     |
-    | ``t_o``             | ``0.6``      | threshold T_o of the Bayes fusion rule (eq. 4)                          |
-    | ``progress_weight`` | ``1.0``      | reward per metre of progress                                            |
-    | ``goal_reward``     | ``10.0``     | bonus on reaching the goal                                              |
-    | ``collision_penalty``| ``10.0``    | penalty on collision                                                    |
-    | ``time_penalty``    | ``0.01``     | cost per step                                                           |
-    | ``render_mode``     | ``None``     | ``None`` or ``"rgb_array"``                                             |
+    | Argument              | Default    | Meaning                                          |
+    |-----------------------|------------|--------------------------------------------------|
+    | ``scene``             | "office"   | "office", "random" (new layout each reset), path |
+    | ``fusion``            | "bayes"    | map observed and planned on: "bayes" or "ds"     |
+    | ``use_sift``          | True       | SIFT stereo landmarks into both maps             |
+    | ``stereo_every``      | 1          | a stereo frame every k ≥ 1 steps (with SIFT)     |
+    | ``camera_obs``        | False      | "left"/"right" images (rendered every step)      |
+    | ``map_size``          | 64         | side of the egocentric crop, cells (≥ 2)         |
+    | ``map_resolution``    | 0.1        | cell size of maps, ground truth and crop, m      |
+    | ``range_sigma_rel``   | None       | sonar range noise σ/r; None: world_config's      |
+    | ``dropout_prob``      | None       | sonar dropout probability; None: world_config's  |
+    | ``specular_prob``     | None       | specular-miss probability; None: world_config's  |
+    | ``world_config``      | None       | a ``sim.WorldConfig`` (None: defaults)           |
+    | ``control_dt``        | 0.1        | simulated seconds per step                       |
+    | ``metrics_every``     | 50         | map metrics in ``info`` every n ≥ 1 steps        |
+    | ``goal_tolerance``    | 0.3        | success radius around the goal, m                |
+    | ``robot_radius``      | 0.3        | start/goal clearance, autopilot inflation, m     |
+    | ``min_goal_distance`` | 2.0        | drawn goals at least this far where possible, m  |
+    | ``t_o``               | 0.6        | threshold T_o of the Bayes fusion rule (eq. 4)   |
+    | ``progress_weight``   | 1.0        | reward per metre of progress                     |
+    | ``goal_reward``       | 10.0       | bonus on reaching the goal                       |
+    | ``collision_penalty`` | 10.0       | penalty on a collision                           |
+    | ``time_penalty``      | 0.01       | cost per step                                    |
+    | ``render_mode``       | None       | None or "rgb_array"                              |
+
+    ``robot_radius`` 0.3 m is the chassis' circumscribed radius (0.30 m), so
+    a robot turning in place there touches nothing.
 
     ## Version History
 
     - v0: initial version (sonarsift 0.1.0).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
@@ -331,7 +333,8 @@ class OfficeNavEnv(gym.Env):
         world_seed = int(self.np_random.integers(2**31 - 1))
         self._prepare_world(world_seed)
         start, goal = self._task(options)
-        assert self._world is not None and self._spec is not None
+        assert self._world is not None
+        assert self._spec is not None
         self._world.reset(start)
         self._goal = goal
         self._mapper = fusion.Mapper(
@@ -461,7 +464,7 @@ class OfficeNavEnv(gym.Env):
         return self._robot_radius
 
     def pose(self) -> np.ndarray:
-        """True robot pose (x, y, θ), float64."""
+        """Return the true robot pose (x, y, θ), float64."""
         if self._world is None:
             raise RuntimeError("no world yet: call reset() first")
         p = np.asarray(self._world.pose(), dtype=np.float64).copy()
@@ -469,7 +472,7 @@ class OfficeNavEnv(gym.Env):
         return p
 
     def current_map(self) -> np.ndarray:
-        """The selected fused map over the whole grid, float32 in [0, 1] (read-only view).
+        """Return the selected fused map over the whole grid, float32 in [0, 1] (read-only).
 
         P(occupied) of the Bayes fused map, or BetP(o) of the DS fused map.
         Computed once per step and cached.
@@ -522,7 +525,8 @@ class OfficeNavEnv(gym.Env):
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be a numeric array of shape (2,), got {action!r}") from exc
+            raise ValueError(
+                f"action must be a numeric array of shape (2,), got {action!r}") from exc
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (v, omega), got shape {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -552,7 +556,8 @@ class OfficeNavEnv(gym.Env):
             self._labels, _ = ndimage.label(ok, structure=np.ones((3, 3), bool))
 
     def _check_point(self, name: str, xy) -> None:
-        assert self._spec is not None and self._clearance is not None
+        assert self._spec is not None
+        assert self._clearance is not None
         x, y = float(xy[0]), float(xy[1])
         if not bool(self._spec.contains(x, y)):
             xmin, xmax, ymin, ymax = self._spec.extent
@@ -597,7 +602,8 @@ class OfficeNavEnv(gym.Env):
 
     def _task(self, options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         """Start pose and goal: given in ``options`` or drawn from ``np_random``."""
-        assert self._spec is not None and self._labels is not None
+        assert self._spec is not None
+        assert self._labels is not None
         start, goal = self._parse_options(options)
         if start is not None and goal is not None:
             return start, goal
@@ -634,7 +640,8 @@ class OfficeNavEnv(gym.Env):
 
     def _sense(self) -> None:
         """One sonar scan into both grids; a stereo frame every k steps (with SIFT)."""
-        assert self._world is not None and self._mapper is not None
+        assert self._world is not None
+        assert self._mapper is not None
         self._scan = self._world.sonar()
         self._mapper.add_scan(self._scan)
         stereo_due = self._use_sift and self._steps % self._stereo_every == 0
@@ -694,7 +701,9 @@ class OfficeNavEnv(gym.Env):
     # ---------------------------------------------------------------- render
 
     def _draw(self) -> np.ndarray:
-        assert self._spec is not None and self._truth is not None and self._world is not None
+        assert self._spec is not None
+        assert self._truth is not None
+        assert self._world is not None
         spec = self._spec
         scale = RENDER_PX_PER_M * spec.resolution  # pixels per cell
         h_img = max(1, round(spec.shape[0] * scale))
@@ -749,7 +758,8 @@ class OfficeNavEnv(gym.Env):
         p = self.pose()
         centre = px(p[0], p[1])
         radius = self._robot_radius * RENDER_PX_PER_M
-        cv2.circle(img, tuple(pts(centre)), round(radius * f), (240, 200, 0), -1, cv2.LINE_AA, shift)
+        cv2.circle(img, tuple(pts(centre)), round(radius * f), (240, 200, 0), -1, cv2.LINE_AA,
+                   shift)
         nose = px(p[0] + self._robot_radius * math.cos(p[2]),
                   p[1] + self._robot_radius * math.sin(p[2]))
         cv2.line(img, tuple(pts(centre)), tuple(pts(nose)), (0, 0, 0), 2, cv2.LINE_AA, shift)
@@ -768,7 +778,7 @@ class OfficeNavEnv(gym.Env):
 
 
 def fusion_sonar_model(cfg: WorldConfig) -> fusion.SonarModel:
-    """The sonar inverse model matching a world's sonar ring.
+    """Return the sonar inverse model matching a world's sonar ring.
 
     Aperture, minimum and maximum range come from ``cfg``; the rest are
     ``fusion.SonarModel``'s defaults (which widen ε to one cell on coarse grids).

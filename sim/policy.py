@@ -32,11 +32,15 @@ class PotentialFieldPolicy:
     pose to the goal on ``env.unwrapped.current_map()`` with
     :func:`planner.plan` (potential field, eqs. 13–16, with escapes); if that
     fails it falls back to :func:`planner.astar` on the same map and
-    inflation, then with ``tight_factor`` × the inflation; if the goal is cut off on the current map (a doorway seen from
-    afar through a wide sonar cone looks shut), it drives by A* to the
-    reachable cell nearest the goal, where the sonar sees better; if even
-    that fails it turns in place, sweeping the sonar, and tries again next
-    step. The path it follows is
+    inflation, then with ``tight_factor`` × the inflation; if the goal is
+    cut off on the current map (a doorway seen from afar through a wide sonar
+    cone looks shut), it drives by A* to the reachable cell nearest the goal,
+    where the sonar sees better; if even that fails it turns in place,
+    sweeping the sonar, and tries again next step. Before planning, the
+    robot's own footprint and the goal's disk are marked free (the robot
+    stands there; the goal is free by the task's definition). Every path is
+    shortcut by line of sight on the same inflated free space (a descent
+    path that escaped a local minimum zig-zags). The path it follows is
     set on ``env.unwrapped.planned_path`` for ``render()``.
 
     Parameters
@@ -52,7 +56,7 @@ class PotentialFieldPolicy:
         Path-follower settings; default: the follower's defaults.
     lookahead : float, default 2.0
         Metres of path ahead checked for new obstacles every step.
-    tight_factor : float, default 0.5
+    tight_factor : float, default 0.75
         Inflation (robot radius) factor of the second A* fallback, in (0, 1];
         1 turns that fallback off.
 
@@ -73,7 +77,7 @@ class PotentialFieldPolicy:
         planner_config: planner.PlannerConfig | None = None,
         follower_config: planner.FollowerConfig | None = None,
         lookahead: float = 2.0,
-        tight_factor: float = 0.5,
+        tight_factor: float = 0.75,
     ) -> None:
         base = env.unwrapped
         for attr in ("current_map", "map_spec", "pose", "goal", "speed_limits", "episode",
@@ -123,7 +127,7 @@ class PotentialFieldPolicy:
         self.env.planned_path = None
 
     def __call__(self, obs=None) -> np.ndarray:
-        """Action in [-1, 1]² for the env's current state (``obs`` is not needed)."""
+        """Return the action in [-1, 1]² for the env's current state (``obs`` is unused)."""
         env = self.env
         if env.episode != self._episode:
             self._episode = env.episode
@@ -168,7 +172,7 @@ class PotentialFieldPolicy:
                 path, source = np.asarray(found, dtype=np.float64), "astar"
             tight = None
             if path is None and self.tight_factor < 1.0:
-                # Half the inflation: sonar blur narrows every doorway by about
+                # Less inflation: sonar blur narrows every doorway by about
                 # the cone's width; the follower still keeps to the middle.
                 tight_cfg = dataclasses.replace(
                     field_cfg, robot_radius=self.tight_factor * field_cfg.robot_radius)
@@ -199,7 +203,7 @@ class PotentialFieldPolicy:
             self._follower.reset(path)
 
     def _planning_map(self, start, goal) -> np.ndarray:
-        """The current map with the robot's footprint and the goal's disk marked free.
+        """Return the current map with the robot's footprint and the goal's disk marked free.
 
         The robot stands where it is, so nothing lies within its radius: cells
         there that the map calls occupied are sonar blur (a 25° cone smears an

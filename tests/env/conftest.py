@@ -21,5 +21,6 @@ def office_task():
         start, goal = world.default_start, world.default_goal
     finally:
         world.close()
-    assert start is not None and goal is not None, "the office scene should ship a start and goal"
+    assert start is not None, "the office scene should ship a start"
+    assert goal is not None, "the office scene should ship a goal"
     return tuple(float(v) for v in start), tuple(float(v) for v in goal)

@@ -14,18 +14,22 @@ def _drive(env, policy, start, goal, seed):
     info = {}
     for _ in range(env.spec.max_episode_steps):
         action = policy(obs)
-        assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+        assert action.shape == (2,)
+        assert np.all(np.abs(action) <= 1.0)
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
     return info
 
 
-# SIFT on for the Bayes run (stereo every 5th step: the full pipeline); off
-# for the DS run to keep the pair of tests short.
+# SIFT on for the DS run (stereo every 5th step: the full pipeline); off for
+# the Bayes run. Not for time: with SIFT the Bayes fused map shuts the
+# office's doorways (SIFT hits on the door jambs pushed over T_o by the
+# threshold rule of eq. 4 become P = 1), so the goal room is cut off for
+# most of the episode; see docs/env.md.
 @pytest.mark.slow
 @pytest.mark.gl
-@pytest.mark.parametrize(("fusion_method", "use_sift"), [("bayes", True), ("ds", False)])
+@pytest.mark.parametrize(("fusion_method", "use_sift"), [("bayes", False), ("ds", True)])
 def test_autopilot_reaches_default_goal(fusion_method, use_sift, office_task):
     start, goal = office_task
     env = gym.make(

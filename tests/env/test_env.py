@@ -97,8 +97,8 @@ def test_same_seed_same_everything_with_noise_and_sift():
 
 
 def test_different_seeds_differ():
-    obs_a, rew_a, maps_a = _rollout(1, steps=5, use_sift=False)
-    obs_b, rew_b, maps_b = _rollout(2, steps=5, use_sift=False)
+    obs_a, _rew_a, maps_a = _rollout(1, steps=5, use_sift=False)
+    obs_b, _rew_b, maps_b = _rollout(2, steps=5, use_sift=False)
     assert not np.array_equal(obs_a[0]["pose"], obs_b[0]["pose"])
     assert not np.array_equal(maps_a["bayes_fused"], maps_b["bayes_fused"])
 
@@ -221,10 +221,12 @@ def test_collision_terminates_with_penalty():
     env = make(use_sift=False, collision_penalty=7.0)
     env.reset(seed=0)
     for _ in range(400):  # drive straight until something is hit
-        _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
+        _, _reward, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
         if terminated or truncated:
             break
-    assert terminated and info["collision"] and not info["success"]
+    assert terminated
+    assert info["collision"]
+    assert not info["success"]
     assert info["reward_parts"]["collision"] == -7.0
     assert "metrics" in info  # metrics come at the episode's end
     for name in ("bayes_fused", "ds_fused", "bayes_sonar", "ds_sonar"):
@@ -265,7 +267,7 @@ def test_drawn_start_and_goal_are_free_and_reachable():
 def test_options_fix_start_and_goal(office_task):
     start, goal = office_task
     env = make(use_sift=False)
-    obs, info = env.reset(seed=0, options={"start": start, "goal": goal})
+    obs, _info = env.reset(seed=0, options={"start": start, "goal": goal})
     np.testing.assert_allclose(obs["pose"][:2], start[:2], atol=0.02)
     assert_array_equal(env.unwrapped.goal, goal)
     obs2, _ = env.reset(seed=99, options={"start": "default", "goal": "default"})
@@ -282,7 +284,9 @@ def test_render_rgb_array_shows_map_and_camera(small_world):
                    render_mode="rgb_array")
     env.reset(seed=0)
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.dtype == np.uint8
+    assert frame.ndim == 3
+    assert frame.shape[2] == 3
     base = env.unwrapped
     spec = base.map_spec
     map_w = round(spec.shape[1] * sim.env.RENDER_PX_PER_M * spec.resolution)
@@ -361,7 +365,7 @@ def test_bad_actions_and_options(office_task):
         env.reset(options={"start": start, "goal": wall})
     with pytest.raises(ValueError, match="start"):
         env.reset(options={"start": (*wall, 0.0)})
-    with pytest.raises(ValueError, match="goal .* outside the map"):
+    with pytest.raises(ValueError, match=r"goal .* outside the map"):
         env.reset(options={"goal": (1e3, 1e3)})
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"gaol": (1.0, 1.0)})

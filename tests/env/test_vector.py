@@ -2,11 +2,18 @@
 
 Creating a GL context before the workers fork is the classic deadlock: the
 env must open none in its constructor (AsyncVectorEnv builds a dummy env in
-the parent) and only in the workers, lazily. Every wait below has a timeout,
-so a deadlock fails the test instead of hanging the suite.
+the parent to read the spaces) and only lazily, in the workers. The async
+test runs in a fresh interpreter: the pytest process has usually rendered
+already (other tests), and a forked child of a process that initialised EGL
+can hang whatever the env does. A subprocess with a timeout also turns a
+deadlock into a failure instead of a hung suite.
 """
 
 from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
 
 import gymnasium as gym
 import numpy as np
@@ -14,58 +21,65 @@ import pytest
 
 import sim
 
-TIMEOUT_S = 60.0
 STEPS = 20
 
+ASYNC_SCRIPT = textwrap.dedent(
+    """
+    import multiprocessing as mp
+    import gymnasium as gym
+    import numpy as np
+    import sim
 
-def _env_fn(seed_offset=0):
     def make():
-        return gym.make(
-            "sonarsift/OfficeNav-v0",
-            use_sift=True,
-            stereo_every=1,
-            camera_obs=True,
-            world_config=sim.WorldConfig(camera_width=160, camera_height=120),
-        )
+        return gym.make("sonarsift/OfficeNav-v0", use_sift=True, stereo_every=1,
+                        camera_obs=True,
+                        world_config=sim.WorldConfig(camera_width=160, camera_height=120))
 
-    return make
-
-
-def _check_batch(obs, space, n):
+    assert mp.get_start_method() == "fork", mp.get_start_method()
+    envs = gym.vector.AsyncVectorEnv([make, make])  # default context
+    obs, _ = envs.reset(seed=[0, 1])
+    assert not np.array_equal(obs["pose"][0], obs["pose"][1])
+    envs.action_space.seed(0)
+    for _ in range({steps}):
+        obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+        assert reward.shape == (2,) and np.all(np.isfinite(reward))
+    space = envs.single_observation_space
     for key, sub in space.spaces.items():
-        assert obs[key].shape == (n, *sub.shape), key
-        assert obs[key].dtype == sub.dtype, key
+        assert obs[key].shape == (2, *sub.shape) and obs[key].dtype == sub.dtype, key
         assert np.all(np.isfinite(obs[key])), key
+    assert obs["left"].std() > 0  # the workers really rendered
+    envs.close()
+    assert envs.closed
+    print("ASYNC-OK")
+    """
+).format(steps=STEPS)
 
 
 @pytest.mark.gl
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is the default on Linux")
 def test_async_vector_env_fork_stereo_20_steps():
-    envs = gym.vector.AsyncVectorEnv([_env_fn(), _env_fn()])  # default context: fork on Linux
-    try:
-        envs.reset_async(seed=[0, 1])
-        obs, _ = envs.reset_wait(timeout=TIMEOUT_S)
-        _check_batch(obs, envs.single_observation_space, 2)
-        # different seeds, different starts
-        assert not np.array_equal(obs["pose"][0], obs["pose"][1])
-        envs.action_space.seed(0)
-        for _ in range(STEPS):
-            envs.step_async(envs.action_space.sample())
-            obs, reward, terminated, truncated, info = envs.step_wait(timeout=TIMEOUT_S)
-            assert reward.shape == (2,) and np.all(np.isfinite(reward))
-        _check_batch(obs, envs.single_observation_space, 2)
-        assert obs["left"].std() > 0  # the workers really rendered
-    finally:
-        envs.close(timeout=TIMEOUT_S)
-    assert envs.closed
+    done = subprocess.run([sys.executable, "-c", ASYNC_SCRIPT], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "ASYNC-OK" in done.stdout
+
+
+def _make():
+    return gym.make("sonarsift/OfficeNav-v0", use_sift=True, stereo_every=1, camera_obs=True,
+                    world_config=sim.WorldConfig(camera_width=160, camera_height=120))
 
 
 @pytest.mark.gl
 def test_sync_vector_env_stereo_20_steps():
-    envs = gym.vector.SyncVectorEnv([_env_fn(), _env_fn()])
+    envs = gym.vector.SyncVectorEnv([_make, _make])
     obs, _ = envs.reset(seed=[0, 1])
     envs.action_space.seed(0)
     for _ in range(STEPS):
-        obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
-    _check_batch(obs, envs.single_observation_space, 2)
+        obs, reward, _terminated, _truncated, _info = envs.step(envs.action_space.sample())
+        assert np.all(np.isfinite(reward))
+    for key, sub in envs.single_observation_space.spaces.items():
+        assert obs[key].shape == (2, *sub.shape), key
+        assert obs[key].dtype == sub.dtype, key
+    assert obs["left"].std() > 0
     envs.close()
     assert all(env.unwrapped.world is None for env in envs.envs)

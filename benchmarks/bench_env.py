@@ -8,7 +8,8 @@ frame rendered and SIFT warmed up, numba kernels compiled):
 2. stereo + SIFT every step at 320×240 (sonar too); target ≥ 25 steps/s;
 3. ``gymnasium.vector.AsyncVectorEnv`` of 2 workers running job 2's env:
    total steps/s over both workers (reported, no target: on 2 cores the
-   workers share the CPUs with the renderer).
+   workers share the CPUs with the renderer). Timed first, before this
+   process renders anything: forking after EGL is initialised can deadlock.
 
 The "reference" of job 1 is the bare ``World.step`` + ``World.sonar`` loop
 with the same actions (what the env costs on top of the simulator);
@@ -99,6 +100,26 @@ def run(quick: bool = False) -> list[dict]:
     n_sonar = 200 if quick else 1000
     n_stereo = 20 if quick else 100
 
+    # 3. AsyncVectorEnv, 2 workers: first, while this process has no GL
+    # context: forking a process that has initialised EGL can deadlock the
+    # workers (the env itself opens none before its first camera frame).
+    envs = gym.vector.AsyncVectorEnv([_make_stereo_env, _make_stereo_env])
+    try:
+        envs.reset(seed=[0, 1])
+        batch = np.stack([_actions(n_stereo, seed=2), _actions(n_stereo, seed=3)], axis=1)
+        for a in batch[:5]:
+            envs.step(a)
+        rates = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for a in batch:  # autoreset handles finished episodes
+                envs.step(a)
+            rates.append(2 * len(batch) / (time.perf_counter() - t0))
+    finally:
+        envs.close()
+    async_row = _row("AsyncVectorEnv 2 workers, stereo + SIFT every step, total",
+                     statistics.median(rates), None, "reported (2 cores)")
+
     # 1. sonar only --------------------------------------------------------------
     env = gym.make("sonarsift/OfficeNav-v0", use_sift=False)
     actions = _actions(n_sonar)
@@ -125,23 +146,7 @@ def run(quick: bool = False) -> list[dict]:
                      ">= 25 steps/s"))
     env.close()
 
-    # 3. AsyncVectorEnv, 2 workers ---------------------------------------------
-    envs = gym.vector.AsyncVectorEnv([_make_stereo_env, _make_stereo_env])
-    try:
-        envs.reset(seed=[0, 1])
-        batch = np.stack([_actions(n_stereo, seed=2), _actions(n_stereo, seed=3)], axis=1)
-        for a in batch[:5]:
-            envs.step(a)
-        rates = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            for a in batch:  # autoreset handles finished episodes
-                envs.step(a)
-            rates.append(2 * len(batch) / (time.perf_counter() - t0))
-    finally:
-        envs.close()
-    rows.append(_row("AsyncVectorEnv 2 workers, stereo + SIFT every step, total",
-                     statistics.median(rates), None, "reported (2 cores)"))
+    rows.append(async_row)
     return rows
 
 

@@ -176,7 +176,10 @@ def make_survey_world(
 
     config = _world_config(preset, seed)
     world_seed = layout_seed if (scene == "random" and layout_seed is not None) else seed
-    return sim.make_world(scene, seed=world_seed, start=start, config=config)
+    world = sim.make_world(scene, seed=world_seed, start=start, config=config)
+    # The layout comes from layout_seed; the sensor noise always from this run's seed.
+    world.seed(seed)
+    return world
 
 
 def _free_for_robot(truth: np.ndarray, spec, robot_radius: float) -> np.ndarray:

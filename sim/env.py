@@ -191,7 +191,8 @@ class OfficeNavEnv(gym.Env):
     | ``goal_tolerance``    | 0.3        | success radius around the goal, m                |
     | ``robot_radius``      | 0.3        | start/goal clearance, autopilot inflation, m     |
     | ``min_goal_distance`` | 2.0        | drawn goals at least this far where possible, m  |
-    | ``t_o``               | 0.6        | threshold T_o of the Bayes fusion rule (eq. 4)   |
+    | ``t_o``               | None       | T_o of the Bayes fusion rule (eq. 4); None: the  |
+    |                       |            | ``fusion.Mapper`` default                        |
     | ``progress_weight``   | 1.0        | reward per metre of progress                     |
     | ``goal_reward``       | 10.0       | bonus on reaching the goal                       |
     | ``collision_penalty`` | 10.0       | penalty on a collision                           |
@@ -227,7 +228,7 @@ class OfficeNavEnv(gym.Env):
         goal_tolerance: float = 0.3,
         robot_radius: float = 0.3,
         min_goal_distance: float = 2.0,
-        t_o: float = 0.6,
+        t_o: float | None = None,
         progress_weight: float = 1.0,
         goal_reward: float = 10.0,
         collision_penalty: float = 10.0,
@@ -267,7 +268,8 @@ class OfficeNavEnv(gym.Env):
         self._goal_tol = _check_number("goal_tolerance", goal_tolerance, low=0.0, strict=True)
         self._robot_radius = _check_number("robot_radius", robot_radius, low=0.0)
         self._min_goal_distance = _check_number("min_goal_distance", min_goal_distance, low=0.0)
-        self._t_o = _check_number("t_o", t_o, low=0.5, strict=True, high=1.0)
+        self._t_o = None if t_o is None else _check_number("t_o", t_o, low=0.5, strict=True,
+                                                           high=1.0)
         self._w_progress = _check_number("progress_weight", progress_weight)
         self._goal_reward = _check_number("goal_reward", goal_reward)
         self._collision_penalty = _check_number("collision_penalty", collision_penalty)
@@ -337,9 +339,8 @@ class OfficeNavEnv(gym.Env):
         assert self._spec is not None
         self._world.reset(start)
         self._goal = goal
-        self._mapper = fusion.Mapper(
-            self._spec, sonar_model=self._sonar_model, t_o=self._t_o
-        )
+        kw = {} if self._t_o is None else {"t_o": self._t_o}
+        self._mapper = fusion.Mapper(self._spec, sonar_model=self._sonar_model, **kw)
         self._steps = 0
         self._episode += 1
         self._landmarks = []
@@ -536,11 +537,8 @@ class OfficeNavEnv(gym.Env):
     def _prepare_world(self, world_seed: int) -> None:
         """Build (or reuse) the World, reseeding its sensor noise from ``world_seed``."""
         fresh = self._world is None or self._scene == "random"
-        if not fresh and not _reseed_world(self._world, world_seed):
-            # The World offers no way to reseed its noise: rebuild it so the
-            # noise stream is a function of the reset seed (only when noisy).
-            fresh = _noisy(self._config)
         if not fresh:
+            self._world.seed(world_seed)
             return
         if self._world is not None:
             self._world.close()
@@ -788,20 +786,3 @@ def fusion_sonar_model(cfg: WorldConfig) -> fusion.SonarModel:
         min_range=float(cfg.sonar_min_range),
         max_range=float(cfg.sonar_max_range),
     )
-
-
-def _noisy(cfg: WorldConfig) -> bool:
-    return any(float(getattr(cfg, name, 0.0) or 0.0) > 0.0
-               for name in ("range_sigma_rel", "dropout_prob", "specular_prob"))
-
-
-def _reseed_world(world: World, seed: int) -> bool:
-    """Reseed a reused World's sensor-noise generator; False if it has no known hook."""
-    if hasattr(world, "seed") and callable(world.seed):
-        world.seed(seed)
-        return True
-    for attr in ("rng", "np_random", "_rng"):
-        if isinstance(getattr(world, attr, None), np.random.Generator):
-            setattr(world, attr, np.random.default_rng(seed))
-            return True
-    return False

@@ -646,6 +646,17 @@ class World:
         """Simulated time since the last reset, seconds."""
         return float(self.data.time)
 
+    def seed(self, seed: int | None) -> None:
+        """Restart the sensor-noise generator from ``seed``.
+
+        ``make_world(seed=...)`` seeds both a random layout and the noise; this
+        reseeds the noise alone, so one layout can be driven under many noise
+        draws (the env reuses its World across resets, the sweep its layouts).
+        """
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        self._rng = np.random.default_rng(seed)
+
     def reset(self, start: Sequence[float] | None = None) -> None:
         """Put the robot at ``start`` (x, y, θ) (default: :attr:`start`), at rest, time 0.
 

@@ -75,9 +75,10 @@ def test_ds_fused_map_beats_sonar_only_on_brier(fast_run):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured, not loosened: the paper's Bayes rule (eqs. 4-5 with threshold T_o = 0.6, rule 1) "
-    "saturates every cell where either grid passes T_o to P = 1, so the fused Bayes map is "
-    "over-confident: Brier 0.330 fused vs 0.244 sonar-only on the office, fast preset"))
+    "measured, not loosened: the paper's Bayes rule (eqs. 4-5, rule 1; T_o = 0.9) sets P = 1 "
+    "wherever either grid passes T_o and stretches [1/2, T_o] towards 1, so the fused Bayes map "
+    "is over-confident: Brier 0.279 fused vs 0.243 sonar-only on the office, fast preset "
+    "(0.330 with T_o = 0.6)"))
 def test_bayes_fused_map_beats_sonar_only_on_brier(fast_run):
     _, m = fast_run
     assert m["maps"]["bayes_fused"]["brier"] < m["maps"]["bayes_sonar"]["brier"]

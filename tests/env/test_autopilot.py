@@ -22,14 +22,12 @@ def _drive(env, policy, start, goal, seed):
     return info
 
 
-# SIFT on for the DS run (stereo every 5th step: the full pipeline); off for
-# the Bayes run. Not for time: with SIFT the Bayes fused map shuts the
-# office's doorways (SIFT hits on the door jambs pushed over T_o by the
-# threshold rule of eq. 4 become P = 1), so the goal room is cut off for
-# most of the episode; see docs/env.md.
+# The full pipeline: SIFT on (stereo every 5th step) for both methods. With
+# T_o = 0.6 in place of fusion.Mapper's default 0.9, the Bayes fused map
+# shuts the office's doorways (see docs/env.md, Known limits).
 @pytest.mark.slow
 @pytest.mark.gl
-@pytest.mark.parametrize(("fusion_method", "use_sift"), [("bayes", False), ("ds", True)])
+@pytest.mark.parametrize(("fusion_method", "use_sift"), [("bayes", True), ("ds", True)])
 def test_autopilot_reaches_default_goal(fusion_method, use_sift, office_task):
     start, goal = office_task
     env = gym.make(

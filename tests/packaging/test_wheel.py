@@ -40,5 +40,5 @@ def test_assets_dir_prefers_the_installed_layout(tmp_path, monkeypatch):
     (fake_pkg / "assets" / "pioneer.xml").write_text("<mujoco/>")
     monkeypatch.setattr(assets_mod, "__file__", str(fake_pkg / "_assets.py"))
     assert assets_mod.assets_dir() == (fake_pkg / "assets").resolve()
-    with pytest.raises(FileNotFoundError, match="office.xml"):
+    with pytest.raises(FileNotFoundError, match=r"office\.xml"):
         assets_mod.asset_path("office.xml")

@@ -531,3 +531,16 @@ def test_no_renderer_before_first_stereo(tmp_path):
 
 def test_public_names():
     assert set(sim.__all__) >= {"World", "WorldConfig", "make_world", "GLUnavailableError"}
+
+
+def test_seed_restarts_the_noise_stream_only():
+    cfg = sim.WorldConfig(range_sigma_rel=0.05, dropout_prob=0.1)
+    with sim.make_world("office", seed=1, config=cfg) as world:
+        world.seed(7)
+        a = world.sonar().ranges
+        b = world.sonar().ranges
+        world.seed(7)
+        np.testing.assert_array_equal(world.sonar().ranges, a)
+        assert not np.array_equal(a, b)
+        with pytest.raises(ValueError, match="seed"):
+            world.seed("x")

@@ -10,7 +10,7 @@
 <mujoco model="sonarsift_office_scene">
   <include file="office.xml"/>
 
-  <option timestep="0.01" integrator="implicitfast"/>
+  <option timestep="0.01" integrator="implicitfast" cone="elliptic"/>
 
   <asset>
     <model name="pioneer" file="pioneer.xml"/>

@@ -66,7 +66,7 @@ def run(quick: bool = False) -> list[dict]:
         t_scan = _median_time(lambda: [world.sonar() for _ in range(20)], repeats) / 20
         results.append(
             dict(
-                what=f"one sonar scan ({len(world._ray_local) * 16} rays)",
+                what=f"one sonar scan, robot at rest ({len(world._ray_local) * 16} rays)",
                 value=t_scan * 1e3,
                 unit="ms",
                 reference=None,

@@ -82,8 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_int, default=0, help="seed of noise, goal and planner "
                                                         "(default: 0)")
     r.add_argument("--preset", choices=_presets(), default="fast",
-                   help="fast: 0.1 m grid, small images (about a minute); full: 0.05 m, "
-                        "320x240 (default: fast)")
+                   help="fast: 0.05 m grid, 320x240 images, stereo every 0.8 s (what CI "
+                        "runs, ~15 s); full: stereo every 0.2 s; tiny: 0.1 m, 96x72, for "
+                        "tests (default: fast)")
     r.add_argument("--out", default="sonarsift-out", help="output folder (default: sonarsift-out)")
     r.set_defaults(func=_cmd_reproduce)
 

@@ -25,6 +25,7 @@ __all__ = [
     "plot_map_figure",
     "plot_maps_overview",
     "plot_sweep",
+    "plot_world_overview",
     "save_figure",
 ]
 
@@ -80,6 +81,14 @@ def _grid(ax, grid, spec, *, cmap="gray", vmin=0.0, vmax=1.0, title=None):
     return im
 
 
+def _legend_below(ax, ncol: int = 4) -> None:
+    """Legend under the axes, so it never hides part of the map."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.13),
+                  ncol=min(ncol, len(handles)), fontsize=7, frameon=False)
+
+
 def _start_goal(ax, start, goal):
     if start is not None:
         ax.plot(start[0], start[1], "o", color="tab:green", ms=7, label="start")
@@ -87,45 +96,60 @@ def _start_goal(ax, start, goal):
         ax.plot(goal[0], goal[1], "*", color="tab:red", ms=11, label="goal")
 
 
+def _truth_and_survey(ax, truth, spec, route, trajectory, title, *, route_lw=1.0) -> None:
+    """Draw the ground truth (black = occupied), the survey route and the driven track."""
+    _grid(ax, np.asarray(truth, np.float32), spec, cmap="gray_r", title=title)
+    if route is not None and len(route):
+        r = np.asarray(route)
+        ax.plot(r[:, 0], r[:, 1], "--", color="tab:blue", lw=route_lw, label="survey route")
+    if trajectory is not None and len(trajectory):
+        t = np.asarray(trajectory)  # (T, 4) t, x, y, θ or (T, 3) x, y, θ
+        ax.plot(t[:, -3], t[:, -2], "-", color="tab:orange", lw=1.2, label="driven (survey)")
+
+
 def plot_ground_truth(path, truth, spec, *, route=None, trajectory=None, start=None,
                       goal=None, title="Ground truth") -> None:
     """Plot the ground truth (black = occupied) with the survey route and the driven track."""
     fig, ax = plt.subplots(figsize=(6.4, 5.4))
-    _grid(ax, np.asarray(truth, np.float32), spec, cmap="gray_r", title=title)
-    if route is not None and len(route):
-        r = np.asarray(route)
-        ax.plot(r[:, 0], r[:, 1], "--", color="tab:blue", lw=1, label="survey route")
-    if trajectory is not None and len(trajectory):
-        t = np.asarray(trajectory)
-        ax.plot(t[:, -3], t[:, -2], "-", color="tab:orange", lw=1.2, label="driven (survey)")
+    _truth_and_survey(ax, truth, spec, route, trajectory, title, route_lw=1)
     _start_goal(ax, start, goal)
-    ax.legend(loc="upper right", fontsize=7)
+    _legend_below(ax)
     fig.text(0.01, 0.01, "Black = occupied in the ground truth, white = free.", fontsize=7)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     save_figure(fig, path)
 
 
-def _surface(ax, U, spec, stride_cells: int):
+def _surface(ax, U, spec, stride_cells: int, U_att=None):
     X, Y = spec.cell_centres()
     U = np.asarray(U, dtype=np.float64)
     finite = np.isfinite(U)
-    # Obstacle cells hold U = inf (forbidden) and U_rep soars near walls; cap
-    # at the median of the admissible cells so the surface shows the valleys
-    # the path follows instead of a plateau of walls.
-    cap = float(np.percentile(U[finite], 50)) if finite.any() else 1.0
+    # Obstacle cells hold U = inf (forbidden) and U_rep soars near walls. Cap
+    # a little above the largest attractive potential of the admissible
+    # cells: the whole bowl that leads to the goal stays visible, and walls
+    # and the repulsive rims show as a flat plateau at the cap (the paper's
+    # "mountains"), instead of spikes that squash the bowl flat.
+    if U_att is not None and finite.any():
+        cap = 1.2 * float(np.max(np.asarray(U_att, dtype=np.float64)[finite]))
+    else:
+        cap = float(np.percentile(U[finite], 75)) if finite.any() else 1.0
+    cap = cap if cap > 0 else 1.0
     Z = np.where(finite, np.minimum(U, cap), cap)
     s = max(1, stride_cells)
-    ax.plot_surface(X[::s, ::s], Y[::s, ::s], Z[::s, ::s], cmap="viridis", linewidth=0,
-                    antialiased=False, rstride=1, cstride=1)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("U")
+    ax.plot_surface(X[::s, ::s], Y[::s, ::s], Z[::s, ::s], cmap="viridis", vmin=0.0, vmax=cap,
+                    linewidth=0, antialiased=False, rstride=1, cstride=1)
+    ax.set_xlabel("x (m)", fontsize=8)
+    ax.set_ylabel("y (m)", fontsize=8)
+    ax.set_zlabel(f"U (capped at {cap:.3g})", fontsize=8)
+    ax.set_zlim(0.0, cap)
+    ax.view_init(elev=50, azim=-115)
+    ax.tick_params(labelsize=7)
     return cap
 
 
 def plot_map_figure(path, name: str, grid, spec, *, truth=None, plan_path=None,
                     trajectory=None, start=None, goal=None, potential=None,
-                    status: str | None = None, collision: bool | None = None) -> None:
+                    potential_att=None, status: str | None = None,
+                    collision: bool | None = None) -> None:
     """One of the paper's Figs. 5–9: (1) the 2-D map, (2) the path on it, (3) the 3-D potential.
 
     Parameters
@@ -139,7 +163,8 @@ def plot_map_figure(path, name: str, grid, spec, *, truth=None, plan_path=None,
     plan_path : (N, 2), optional
         Planned path; ``trajectory`` (T, 3) the robot's driven track.
     potential : (H, W), optional
-        The potential U on the planning map (panel 3).
+        The potential U on the planning map (panel 3); ``potential_att`` its
+        attractive part U_att, which sets where the surface is capped.
     """
     number, _, title = FIGURES[name]
     ncols = 3 if potential is not None else 2
@@ -160,14 +185,96 @@ def plot_map_figure(path, name: str, grid, spec, *, truth=None, plan_path=None,
         t = np.asarray(trajectory)
         ax2.plot(t[:, 0], t[:, 1], ":", color="tab:orange", lw=1.4, label="driven (MuJoCo)")
     _start_goal(ax2, start, goal)
-    ax2.legend(loc="upper right", fontsize=7)
+    _legend_below(ax2)
     if potential is not None:
         ax3 = fig.add_subplot(1, ncols, 3, projection="3d")
         stride = max(1, round(max(spec.shape) / 80))
-        _surface(ax3, potential, spec, stride)
+        _surface(ax3, potential, spec, stride, potential_att)
         ax3.set_title(f"Fig. {number}(3): potential U = U_att + U_rep", fontsize=9)
-    fig.text(0.01, 0.01, CAPTIONS[name] + " Red outline: ground-truth obstacles.", fontsize=7)
+    fig.text(0.01, 0.01, CAPTIONS[name] + " Red outline: ground-truth obstacles."
+             + (" (3): obstacles and the potential above the cap are drawn at the cap."
+                if potential is not None else ""), fontsize=7)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
+    save_figure(fig, path)
+
+
+def plot_world_overview(path, truth, spec, *, route=None, trajectory=None, scans=(),
+                        frame=None, landmarks=None, start=None, goal=None,
+                        title="The world and what the robot measures") -> None:
+    """Draw the demo picture: ground truth, survey path, sonar cones and echoes, a stereo pair.
+
+    Parameters
+    ----------
+    truth : (H, W) bool
+        Ground-truth occupancy.
+    route, trajectory : optional
+        Survey waypoints (N, 2) and the driven track (T, 4) ``t, x, y, θ``.
+    scans : sequence of fusion.SonarScan
+        Scans whose cones are drawn: each transducer's cone out to its echo
+        (solid, echo marked with a dot) or to ``max_range`` when it got none
+        (dotted outline, no dot).
+    frame : fusion.StereoFrame, optional
+        Its left and right images are shown, and its camera's field of view
+        is drawn on the map; ``landmarks`` (its SIFT landmarks) as crosses.
+    """
+    from matplotlib.patches import Wedge
+
+    fig = plt.figure(figsize=(12.0, 7.0))
+    gs = fig.add_gridspec(2, 2, width_ratios=(1.5, 1.0), hspace=0.22, wspace=0.08)
+    ax = fig.add_subplot(gs[:, 0])
+    _truth_and_survey(ax, truth, spec, route, trajectory, title, route_lw=0.8)
+    # Not green or red: those mark the start and the goal.
+    colours = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:gray")
+    for i, scan in enumerate(scans):
+        col = colours[i % len(colours)]
+        half = np.degrees(float(scan.aperture)) / 2.0
+        poses = np.asarray(scan.poses, dtype=np.float64)
+        ranges = np.asarray(scan.ranges, dtype=np.float64)
+        no_echo = np.asarray(scan.no_echo, dtype=bool)
+        for (x, y, th), rng, none in zip(poses, ranges, no_echo, strict=True):
+            deg = np.degrees(th)
+            ax.add_patch(Wedge((x, y), rng, deg - half, deg + half, facecolor=col,
+                               alpha=0.06 if none else 0.18, edgecolor=col, lw=0.4,
+                               ls=":" if none else "-"))
+        echo = ~no_echo
+        ax.plot(poses[echo, 0] + ranges[echo] * np.cos(poses[echo, 2]),
+                poses[echo, 1] + ranges[echo] * np.sin(poses[echo, 2]), ".", color=col, ms=4,
+                label=f"sonar echoes, t = {float(scan.time):.0f} s")
+    if frame is not None:
+        pose = np.asarray(frame.left_pose, dtype=np.float64)
+        cx_w, cy_w = pose[0, 3], pose[1, 3]
+        heading = np.degrees(np.arctan2(pose[1, 2], pose[0, 2]))  # optical z axis, in x-y
+        fx, _, cx, _ = (float(v) for v in frame.intrinsics)
+        half = np.degrees(np.arctan2(max(cx, frame.left.shape[1] - cx), fx))
+        reach = 2.5
+        if landmarks is not None and len(landmarks.points):
+            # Out to the farthest landmark, so the wedge does not cross the wall it sees.
+            d = np.hypot(*(np.asarray(landmarks.points)[:, :2] - (cx_w, cy_w)).T)
+            reach = float(np.max(d))
+        ax.add_patch(Wedge((cx_w, cy_w), reach, heading - half, heading + half, facecolor="none",
+                           edgecolor="tab:cyan", lw=1.2,
+                           label=f"camera view, t = {float(frame.time):.0f} s"))
+    if landmarks is not None and len(landmarks.points):
+        p = np.asarray(landmarks.points)
+        ax.plot(p[:, 0], p[:, 1], "x", color="tab:cyan", ms=3, mew=0.8,
+                label=f"{len(p)} SIFT landmarks")
+    _start_goal(ax, start, goal)
+    ax.set_xlim(spec.extent[0], spec.extent[1])
+    ax.set_ylim(spec.extent[2], spec.extent[3])
+    _legend_below(ax, ncol=3)
+    ax.get_legend() and ax.get_legend().set_bbox_to_anchor((0.5, -0.09))
+    if frame is not None:
+        for k, (img, side) in enumerate(((frame.left, "left"), (frame.right, "right"))):
+            axi = fig.add_subplot(gs[k, 1])
+            axi.imshow(np.asarray(img))
+            axi.set_title(f"{side} camera, t = {float(frame.time):.1f} s "
+                          f"(baseline {float(frame.baseline):.2f} m)", fontsize=9)
+            axi.axis("off")
+    fig.text(0.01, 0.01, "Ground truth: black = occupied, white = free. Sonar cones: "
+             "each transducer's cone to its echo (dot); faint dotted cones got no echo "
+             "(drawn to max range). Cyan: the stereo pair's horizontal field of view and "
+             "the landmarks it gave.", fontsize=7)
+    fig.subplots_adjust(left=0.05, right=0.99, top=0.95, bottom=0.2)
     save_figure(fig, path)
 
 
@@ -195,23 +302,46 @@ def plot_maps_overview(path, maps: dict, spec, keys: Sequence[str] | None = None
 
 
 def plot_sweep(path, rows: list[dict], metrics: Sequence[str]) -> None:
-    """Box plots of each metric per variant across scenes × seeds."""
-    variants = sorted({(r["method"], r["sensors"]) for r in rows})
+    """Per variant across scenes × seeds: box plots, or rates as bars for yes/no metrics.
+
+    A yes/no metric (``success``, ``collision``) is drawn as the share of runs
+    with its count, since a box plot of 0s and 1s shows a misleading box.
+    """
+    order = {"sonar": 0, "sift": 1, "fused": 2}
+    variants = sorted({(r["method"], r["sensors"]) for r in rows},
+                      key=lambda v: (v[0], order.get(v[1], 9), v[1]))
     n = len(metrics)
     cols = min(3, n)
     nrows = int(np.ceil(n / cols))
     fig, axes = plt.subplots(nrows, cols, figsize=(4.6 * cols, 3.6 * nrows), squeeze=False)
     for ax, metric in zip(axes.ravel(), metrics, strict=False):
         data, labels = [], []
+        binary = True
         for method, sensors in variants:
-            vals = np.asarray([float(r[metric]) for r in rows
-                               if r["method"] == method and r["sensors"] == sensors
-                               and r.get(metric) not in (None, "")], dtype=float)
+            raw = [r.get(metric) for r in rows
+                   if r["method"] == method and r["sensors"] == sensors
+                   and r.get(metric) not in (None, "")]
+            binary = binary and all(isinstance(v, bool | np.bool_) or v in ("True", "False")
+                                    for v in raw)
+            vals = np.asarray([float(v == "True") if isinstance(v, str) and v in ("True", "False")
+                               else float(v) for v in raw], dtype=float)
             data.append(vals[np.isfinite(vals)])
             labels.append(f"{method}\n{sensors}")
-        ax.boxplot(data, tick_labels=labels) if _has_tick_labels() else ax.boxplot(
-            data, labels=labels)
-        ax.set_title(metric, fontsize=9)
+        if binary:
+            rates = [float(d.mean()) if d.size else 0.0 for d in data]
+            x = np.arange(len(data))
+            ax.bar(x, rates, color=["tab:blue" if lab.startswith("bayes") else "tab:orange"
+                                    for lab in labels])
+            for xi, d in zip(x, data, strict=True):
+                ax.text(xi, float(d.mean()) if d.size else 0.0, f"{int(d.sum())}/{d.size}",
+                        ha="center", va="bottom", fontsize=7)
+            ax.set_xticks(x, labels)
+            ax.set_ylim(0.0, 1.12)
+            ax.set_title(f"{metric} (share of runs)", fontsize=9)
+        else:
+            ax.boxplot(data, tick_labels=labels) if _has_tick_labels() else ax.boxplot(
+                data, labels=labels)
+            ax.set_title(metric, fontsize=9)
         ax.tick_params(axis="x", labelsize=7)
     for ax in axes.ravel()[n:]:
         ax.axis("off")

@@ -12,20 +12,20 @@ import time
 
 import numpy as np
 
-from .survey import PLAN_MAPS, get_preset
+from .survey import PLAN_MAPS, TRUTH_ROBOT_RADIUS, get_preset
 
 __all__ = ["reproduce"]
 
 
-def _potential(grid, spec, goal, seed: int):
-    """Return U of the potential field the planner builds on ``grid`` (for the 3-D plots)."""
+def _potential(grid, spec, goal, seed: int, robot_radius: float):
+    """Return U and U_att of the field the planner builds on ``grid`` (for the 3-D plots)."""
     import planner
 
     from .survey import plan_config
 
-    cfg = plan_config(seed)
+    cfg = plan_config(seed, robot_radius)
     field = planner.PotentialField(grid, spec, cfg.field, goal=goal)
-    return np.asarray(field.U, dtype=np.float64)
+    return np.asarray(field.U, dtype=np.float64), np.asarray(field.U_att, dtype=np.float64)
 
 
 def reproduce(
@@ -111,6 +111,18 @@ def reproduce(
     figs["ground_truth"] = "ground_truth.png"
     captions["ground_truth"] = ("Ground truth (black = occupied) with the survey route "
                                 "(dashed) and the track the robot drove (orange).")
+    scans = survey.recording.scans
+    picks = sorted({round(f * (len(scans) - 1)) for f in (0.15, 0.5, 0.85)}) if scans else []
+    figures.plot_world_overview(os.path.join(out, "world_overview.png"), truth, spec,
+                                route=survey.route, trajectory=survey.trajectory,
+                                scans=[scans[i] for i in picks], frame=survey.sample_frame,
+                                landmarks=survey.sample_landmarks, start=start_pose, goal=goal)
+    figs["world_overview"] = "world_overview.png"
+    captions["world_overview"] = (
+        "The world and the sensors: ground truth (black = occupied), the survey route and "
+        "driven track, the sonar ring's cones at three poses with their echoes (dots; faint "
+        "dotted cones got no echo), and the left/right images of the stereo frame that gave "
+        "the most SIFT landmarks (its field of view and landmarks in cyan on the map).")
     layers = {"ds_m_o": maps["ds_m_o"], "ds_m_e": maps["ds_m_e"], "ds_m_oe": maps["ds_m_oe"],
               "bayes_fused": maps["bayes_fused"], "ds_fused": maps["ds_fused"]}
     from .survey import map_for_planning
@@ -118,11 +130,12 @@ def reproduce(
     for name in PLAN_MAPS:
         _, fname, _ = figures.FIGURES[name]
         p = paths[name]
-        U = _potential(map_for_planning(name, maps), spec, goal, seed)
+        U, U_att = _potential(map_for_planning(name, maps), spec, goal, seed,
+                              pre.plan_robot_radius)
         figures.plot_map_figure(os.path.join(out, fname), name, layers[name], spec,
                                 truth=truth, plan_path=p["path"], trajectory=p["trajectory"],
-                                start=start_pose, goal=goal, potential=U, status=p["status"],
-                                collision=p["collision"])
+                                start=start_pose, goal=goal, potential=U, potential_att=U_att,
+                                status=p["status"], collision=p["collision"])
         figs[name] = fname
         captions[name] = figures.CAPTIONS[name]
     figures.plot_maps_overview(
@@ -168,7 +181,9 @@ def reproduce(
         "run": {
             "scene": scene, "scene_name": getattr(world, "scene_name", scene), "seed": int(seed),
             "preset": pre.name, "resolution": spec.resolution, "start": list(start_pose),
-            "goal": list(goal), "n_scans": survey.n_scans, "n_frames": survey.n_frames,
+            "goal": list(goal), "plan_robot_radius": pre.plan_robot_radius,
+            "truth_robot_radius": TRUTH_ROBOT_RADIUS, "n_scans": survey.n_scans,
+            "n_frames": survey.n_frames,
             "survey_reached_end": survey.reached, "survey_collision": survey.collided,
             "survey_time_s": float(survey.trajectory[-1, 0]),
             "wall_survey_s": t_survey, "wall_total_s": t_total,

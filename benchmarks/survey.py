@@ -24,8 +24,10 @@ import numpy as np
 __all__ = [
     "METHODS",
     "PLAN_MAPS",
+    "PLAN_ROBOT_RADIUS",
     "PRESETS",
     "SENSORS",
+    "TRUTH_ROBOT_RADIUS",
     "DriveResult",
     "Preset",
     "SurveyResult",
@@ -41,6 +43,24 @@ __all__ = [
     "sonar_model_for",
     "survey_route",
 ]
+
+
+#: Obstacle inflation of the potential-field planner on the fused maps, metres
+#: (``Preset.plan_robot_radius``; every preset uses this value). The robot is
+#: 0.45 m across (half-width 0.225 m, circumscribed radius 0.30 m, which the
+#: env uses). Sonar cones widen walls by a cell or two on each side, so on the
+#: built-in office (fast preset, 5 cm grid, seed 0) the Bayes fused map's 1 m
+#: doors close at 0.25 m (planner ends in a local minimum) and at 0.30 m
+#: (oscillation), while 0.2 m reaches the goal on all five maps without a
+#: collision. The repulsive potential keeps paths centred in gaps; the MuJoCo
+#: drive (``collision``) and ``path_metrics`` at 0.25 m on the ground truth judge
+#: the paths with the real robot, so the smaller inflation cannot hide a crash.
+PLAN_ROBOT_RADIUS = 0.2
+
+#: Radius the paths are judged with on the ground truth (``path_metrics``:
+#: ``path_collides_truth``) and the clearance of a chosen goal, metres: the
+#: robot's half-width 0.225 m rounded up.
+TRUTH_ROBOT_RADIUS = 0.25
 
 
 @dataclass(frozen=True)
@@ -67,6 +87,10 @@ class Preset:
         Simulated-time budget of driving each planned path, seconds.
     noise : bool
         Turn the world's seeded sonar noise model on.
+    plan_robot_radius : float
+        Obstacle inflation of the potential-field planner on the maps, metres
+        (:data:`PLAN_ROBOT_RADIUS`); the MuJoCo drive and ``path_metrics`` on
+        the ground truth judge the paths with the real robot.
     """
 
     name: str
@@ -79,6 +103,7 @@ class Preset:
     max_survey_s: float = 600.0
     max_drive_s: float = 120.0
     noise: bool = True
+    plan_robot_radius: float = PLAN_ROBOT_RADIUS
 
     def __post_init__(self) -> None:
         if not self.resolution > 0:
@@ -93,14 +118,20 @@ class Preset:
             raise ValueError("preset time budgets must be > 0")
         if not self.route_spacing > 0:
             raise ValueError(f"preset route_spacing must be > 0, got {self.route_spacing}")
+        if not self.plan_robot_radius >= 0:
+            raise ValueError(
+                f"preset plan_robot_radius must be >= 0, got {self.plan_robot_radius}")
 
 
-# "fast" is what CI runs end to end (about a minute on 2 cores); "tiny" keeps
-# the test suite's sweeps short; "full" is the paper-like setting.
+# "fast" is what CI runs end to end (the issue allows about a minute on 2
+# cores; it takes ~10 s at the paper's 5 cm grid and full-size images, the
+# savings coming from a 0.2 s control step and stereo every 4th step, i.e.
+# every 0.8 s of driving); "tiny" keeps the test suite's sweeps short; "full"
+# reads stereo 4x as often (every 0.2 s).
 PRESETS: dict[str, Preset] = {
     "full": Preset("full", resolution=0.05, camera_width=320, camera_height=240, stereo_every=2),
     "fast": Preset(
-        "fast", resolution=0.1, camera_width=160, camera_height=120, stereo_every=4,
+        "fast", resolution=0.05, camera_width=320, camera_height=240, stereo_every=4,
         control_dt=0.2, route_spacing=1.5, max_survey_s=300.0, max_drive_s=90.0,
     ),
     "tiny": Preset(
@@ -284,8 +315,9 @@ def survey_route(world, truth: np.ndarray, spec, start_xy, preset: Preset) -> np
     return np.vstack(legs)
 
 
-def choose_goal(truth: np.ndarray, spec, start_xy, rng: np.random.Generator,
-                *, robot_radius: float = 0.25, margin: float = 0.15) -> tuple[float, float]:
+def choose_goal(truth: np.ndarray, spec, start_xy, rng: np.random.Generator, *,
+                robot_radius: float = TRUTH_ROBOT_RADIUS,
+                margin: float = 0.15) -> tuple[float, float]:
     """Choose a goal reachable from ``start_xy`` on the ground truth, far from it.
 
     Drawn (seeded) among the reachable cells with clearance of at least
@@ -318,6 +350,11 @@ class SurveyResult:
     n_scans: int
     n_frames: int
     settings: dict = field(default_factory=dict)
+    #: The stereo frame whose landmarks spread over the most 0.25 m squares, and
+    #: those landmarks (for the world overview figure: a view into a room
+    #: rather than a close-up of one wall; kept when the recording drops images).
+    sample_frame: Any = None
+    sample_landmarks: Any = None
 
 
 def sonar_model_for(cfg, resolution: float):
@@ -356,6 +393,14 @@ def _jsonable(v):
     if isinstance(v, tuple):
         return [_jsonable(x) for x in v]
     return v
+
+
+def _spread(lm) -> int:
+    """Return how many distinct 0.25 m squares the landmarks of one frame fall in."""
+    pts = np.asarray(lm.points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return 0
+    return len(np.unique(np.floor(pts[:, :2] / 0.25).astype(np.int64), axis=0))
 
 
 def run_survey(
@@ -402,6 +447,7 @@ def run_survey(
     mapper = fusion.Mapper(spec, sonar_model=sonar_model_for(world.config, spec.resolution))
     follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
     scans, landmarks, frames, poses = [], [], [], []
+    sample_frame, sample_lm, sample_spread = None, None, -1
     collided = False
     n_steps = math.ceil(preset.max_survey_s / preset.control_dt)
     bar = tqdm(total=n_steps, desc=desc, unit="step", disable=None if progress else True,
@@ -419,6 +465,9 @@ def run_survey(
                 frame = world.stereo()
                 lm = mapper.add_stereo(frame)
                 landmarks.append(lm)
+                spread = _spread(lm)
+                if sample_lm is None or spread > sample_spread:
+                    sample_frame, sample_lm, sample_spread = frame, lm, spread
                 if keep_frames:
                     frames.append(frame)
             v, omega = follower.command(pose)
@@ -449,7 +498,8 @@ def run_survey(
         mapper=mapper, recording=recording, truth=truth, spec=spec,
         route=np.asarray(route, dtype=np.float64), trajectory=traj, start=start,
         collided=collided, reached=bool(follower.reached), n_scans=len(scans),
-        n_frames=len(landmarks), settings=all_settings,
+        n_frames=len(landmarks), settings=all_settings, sample_frame=sample_frame,
+        sample_landmarks=sample_lm,
     )
 
 
@@ -483,19 +533,13 @@ def map_for_planning(name: str, maps: dict[str, np.ndarray]) -> np.ndarray:
     raise ValueError(f"no planning map called {name!r}")
 
 
-#: Inflation radius the planner uses, metres. The robot is 0.45 m across
-#: (half-width 0.225 m); sonar cones widen walls by about a cell on each side,
-#: which closes the office's 1 m doors at 0.25 m inflation on a 0.1 m grid.
-#: The repulsive potential keeps paths centred in gaps, and the MuJoCo drive
-#: (collision) and ``path_metrics`` at 0.25 m on the ground truth judge them.
-PLAN_ROBOT_RADIUS = 0.2
 
 
-def plan_config(seed: int = 0):
-    """Return the planner settings used everywhere (escape on, seeded, 0.2 m inflation)."""
+def plan_config(seed: int = 0, robot_radius: float = PLAN_ROBOT_RADIUS):
+    """Return the planner settings used everywhere: escapes on, seeded, inflation given."""
     import planner
 
-    return planner.PlannerConfig(field=planner.FieldConfig(robot_radius=PLAN_ROBOT_RADIUS),
+    return planner.PlannerConfig(field=planner.FieldConfig(robot_radius=float(robot_radius)),
                                  seed=int(seed))
 
 
@@ -548,7 +592,7 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
     """
     import planner
 
-    cfg = plan_config(seed)
+    cfg = plan_config(seed, preset.plan_robot_radius)
     out = {}
     for name in names:
         grid = map_for_planning(name, maps)
@@ -556,7 +600,7 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
         path = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
         status = getattr(res.status, "value", str(res.status))
         if len(path) >= 2:
-            pm = planner.path_metrics(path, truth, spec)
+            pm = planner.path_metrics(path, truth, spec, robot_radius=TRUTH_ROBOT_RADIUS)
         else:
             pm = {"length_m": 0.0, "length_ratio": float("nan"),
                   "min_clearance_m": float("nan"), "collides": False}

@@ -49,7 +49,38 @@ def check_evidence(ev: CellEvidence, spec: GridSpec) -> None:
         )
 
 
-class BayesGrid:
+class _EvidenceGrid:
+    """What :class:`BayesGrid` and :class:`DSGrid` share: geometry, observed layer, sparse updates.
+
+    Subclasses implement ``_apply_cells(ev)`` for validated, non-empty evidence.
+    """
+
+    def __init__(self, spec: GridSpec) -> None:
+        if not isinstance(spec, GridSpec):
+            raise ValueError(f"{type(self).__name__} needs a GridSpec, got {type(spec).__name__}")
+        self.spec = spec
+        self._observed = np.zeros(spec.shape, np.bool_)
+
+    @property
+    def observed(self) -> np.ndarray:
+        """``(H, W)`` bool: cells that received any evidence (a copy)."""
+        return self._observed.copy()
+
+    def update_cells(self, ev: CellEvidence) -> None:
+        """Apply sparse evidence (e.g. a stereo frame's), validated first by :func:`check_evidence`.
+
+        Raises ``ValueError`` (grid unchanged) on indices off the grid or
+        repeated, or Φ outside [0, 1], NaN, or Φ_o + Φ_e > 1 + ``EVIDENCE_TOL``.
+        """
+        check_evidence(ev, self.spec)
+        if len(ev):
+            self._apply_cells(ev)
+
+    def _apply_cells(self, ev: CellEvidence) -> None:
+        raise NotImplementedError
+
+
+class BayesGrid(_EvidenceGrid):
     """Occupancy grid of log-odds, float32, starting at P = ½ (l = 0).
 
     Each evidence updates l ← clamp(l + logit(P_s) − l0) with l0 = 0 and
@@ -73,29 +104,18 @@ class BayesGrid:
     """
 
     def __init__(self, spec: GridSpec, *, p_min: float = 0.12, p_max: float = 0.97) -> None:
-        if not isinstance(spec, GridSpec):
-            raise ValueError(f"BayesGrid needs a GridSpec, got {type(spec).__name__}")
+        super().__init__(spec)
         if not (0.0 < p_min < 0.5 < p_max < 1.0):
             raise ValueError(f"BayesGrid needs 0 < p_min < 0.5 < p_max < 1, got {p_min}, {p_max}")
-        self.spec = spec
         self.p_min = float(p_min)
         self.p_max = float(p_max)
         self.lo_min = _logit(self.p_min)
         self.lo_max = _logit(self.p_max)
         self.log_odds = np.zeros(spec.shape, np.float32)
-        self._observed = np.zeros(spec.shape, np.bool_)
 
-    @property
-    def observed(self) -> np.ndarray:
-        """``(H, W)`` bool: cells that received any evidence (a copy)."""
-        return self._observed.copy()
-
-    def update_cells(self, ev: CellEvidence) -> None:
-        """Apply sparse evidence (e.g. a stereo frame's); validated by :func:`check_evidence`."""
-        check_evidence(ev, self.spec)
-        if len(ev):
-            _bayes_cells_kernel(self.log_odds, self._observed, ev.index, ev.phi_o, ev.phi_e,
-                                self.lo_min, self.lo_max)
+    def _apply_cells(self, ev: CellEvidence) -> None:
+        _bayes_cells_kernel(self.log_odds, self._observed, ev.index, ev.phi_o, ev.phi_e,
+                            self.lo_min, self.lo_max)
 
     def update_scan(self, scan: SonarScan, model: SonarModel | None = None) -> int:
         """Apply a sonar scan beam by beam (evidence from :func:`~fusion.sonar_evidence`).

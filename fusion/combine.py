@@ -174,6 +174,11 @@ def ds_combine(m1, m2, *, out=None, conflict_out=None) -> tuple[np.ndarray, np.n
     (``K_FLOOR``; K = 1 needs m_o = 1 on one side and m_e = 1 on the other),
     Yager's rule is applied instead: the conflict K is assigned to m_oe
     (ignorance), so the result is valid, (nearly) vacuous and never NaN.
+    Departure from the grids' rule: a grid update (:class:`~fusion.DSGrid`)
+    *skips* a totally conflicting reading and keeps its state, because one
+    reading against accumulated certainty is an outlier; here neither map is
+    privileged, and skipping would have to pick a winner and break
+    commutativity, so the symmetric rule "we do not know" is used.
     Commutative everywhere; associative and with the vacuous mass (0, 0, 1)
     as identity away from total conflict.
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bayes import check_evidence
+from .bayes import _EvidenceGrid
 from .combine import belief, pignistic, plausibility
 from .sonar import SonarModel, _ds_cells_kernel, apply_scan
 from .types import CellEvidence, GridSpec, SonarScan
@@ -17,7 +17,7 @@ from .types import CellEvidence, GridSpec, SonarScan
 __all__ = ["DSGrid"]
 
 
-class DSGrid:
+class DSGrid(_EvidenceGrid):
     """Dempster-Shafer grid over Θ = {o, e}, vacuous (0, 0, 1) at start.
 
     Each evidence (Φ_o, Φ_e) is a sensor mass S = (Φ_o, Φ_e, 1 − Φ_o − Φ_e)
@@ -32,11 +32,15 @@ class DSGrid:
     Computed in float64 per cell, stored as float32. The normaliser is the sum
     of the three unnormalised masses (= 1 − K exactly for valid masses), so
     every update renormalises the cell to Σ = 1 and float32 drift cannot
-    accumulate. **Total conflict rule**: where that normaliser is below 1e-6
-    the update is skipped (the cell keeps its masses) and K is still added to
-    the conflict layer; with sensor masses capped at m_max < 1 it cannot
-    happen for sonar evidence. Vacuous sensor masses (Φ = 0) are the identity
-    and are not applied.
+    accumulate. **Total conflict rule (skip)**: where that normaliser is below
+    1e-6 (K = 1 needs m_o = 1 on one side and m_e = 1 on the other) the
+    reading is dropped as an outlier against the accumulated state: the cell
+    keeps its masses, K is still added to the conflict layer, and nothing is
+    divided by zero. With sensor masses capped at m_max < 1 it cannot happen
+    for sonar evidence (only a saturated float32 cell meeting a hand-made
+    Φ = 1). :func:`~fusion.ds_combine`, which combines two maps, uses Yager's
+    rule instead (see there and docs/fusion.md for why the two differ).
+    Vacuous sensor masses (Φ = 0) are the identity and are not applied.
 
     Parameters
     ----------
@@ -53,25 +57,13 @@ class DSGrid:
     """
 
     def __init__(self, spec: GridSpec) -> None:
-        if not isinstance(spec, GridSpec):
-            raise ValueError(f"DSGrid needs a GridSpec, got {type(spec).__name__}")
-        self.spec = spec
+        super().__init__(spec)
         self.masses = np.zeros((*spec.shape, 3), np.float32)
         self.masses[..., 2] = 1.0
         self.conflict = np.zeros(spec.shape, np.float32)
-        self._observed = np.zeros(spec.shape, np.bool_)
 
-    @property
-    def observed(self) -> np.ndarray:
-        """``(H, W)`` bool: cells that received any evidence (a copy)."""
-        return self._observed.copy()
-
-    def update_cells(self, ev: CellEvidence) -> None:
-        """Apply sparse evidence (e.g. a stereo frame's); validated by ``check_evidence``."""
-        check_evidence(ev, self.spec)
-        if len(ev):
-            _ds_cells_kernel(self.masses, self.conflict, self._observed, ev.index, ev.phi_o,
-                             ev.phi_e)
+    def _apply_cells(self, ev: CellEvidence) -> None:
+        _ds_cells_kernel(self.masses, self.conflict, self._observed, ev.index, ev.phi_o, ev.phi_e)
 
     def update_scan(self, scan: SonarScan, model: SonarModel | None = None) -> int:
         """Apply a sonar scan beam by beam; ``ValueError`` (grid unchanged) on a bad range.

@@ -101,14 +101,19 @@ class Mapper:
         return bayes_fuse(self.bayes_sonar.prob(), self.bayes_sift.prob(), self.t_o)
 
     def ds_fused(self) -> tuple[np.ndarray, np.ndarray]:
-        """Dempster's rule between ``ds_sonar`` and ``ds_sift``: ``(masses (H,W,3), K (H,W))``."""
+        """Dempster's rule between ``ds_sonar`` and ``ds_sift``: ``(masses (H,W,3), K (H,W))``.
+
+        MODEL.md eqs. (11)–(12) corrected, via :func:`~fusion.ds_combine`
+        (Yager's rule where the two grids are in total conflict, K = 1).
+        """
         return ds_combine(self.ds_sonar.masses, self.ds_sift.masses)
 
     def maps(self) -> dict[str, np.ndarray]:
         """Every map as ``(H, W)`` float32.
 
         Keys: "bayes_sonar", "bayes_sift", "bayes_fused" (P(occupied));
-        "ds_sonar", "ds_sift", "ds_fused" (BetP); "ds_m_o", "ds_m_e",
+        "ds_sonar", "ds_sift", "ds_fused" (BetP(o) = m_o + m_oe/2, MODEL.md
+        Fig. 9); "ds_m_o", "ds_m_e",
         "ds_m_oe" (masses of the fused DS map) and "ds_conflict" (the K of
         the sonar-vs-SIFT combination, in [0, 1]; the per-grid accumulated
         conflict layers are ``ds_sonar.conflict`` and ``ds_sift.conflict``).

@@ -36,38 +36,51 @@ DELTA_MIN = 1e-9
 #: exactly 1 (possible from hand-made CellEvidence) saturates instead of
 #: producing an infinite log-odds.
 P_EPS = 1e-6
-#: Dempster's rule is skipped (grid update) or replaced by Yager's rule
-#: (combination of two maps) where the normaliser 1 - K falls below this.
+#: Total-conflict threshold (MODEL.md: "where 1 − K is below a tiny threshold
+#: the update must be skipped or handled by a named rule"). Where the
+#: normaliser 1 − K falls below this, a grid update (one reading into the
+#: accumulated state) is skipped, and the combination of two maps
+#: (``ds_combine``) uses Yager's rule; docs/fusion.md gives the reasons.
 K_FLOOR = 1e-6
 
 
 def cached_njit(fn=None, **kwargs):
     """``numba.njit(cache=True)`` that survives an install where no cache can be written.
 
-    numba stores its cache in ``__pycache__`` next to the source, falls back to
-    the user cache directory (``~/.cache/numba`` or ``NUMBA_CACHE_DIR`` if
-    set), and raises ``RuntimeError`` at decoration time when neither is
-    writable. Then this decorator warns once and compiles without a cache (the
-    code still works; each new process pays the compile on first call).
-    Set ``NUMBA_CACHE_DIR`` to a writable folder to keep caching. Kernels use
-    ``error_model="numpy"`` (IEEE division, no per-division checks); every
-    division in them has a guarded denominator.
+    numba stores its cache in ``__pycache__`` next to the source, else in the
+    directory ``NUMBA_CACHE_DIR`` names, else in the user cache directory
+    (``~/.cache/numba``), using the first that is writable; when none is, it
+    raises ``RuntimeError`` at decoration time. Then this decorator compiles
+    without a cache instead (the code still works; each new process pays the
+    compile on first call) and warns once per process, not once per kernel.
+    Set ``NUMBA_CACHE_DIR`` to a writable folder to keep caching on a
+    read-only install. Nothing is compiled at decoration (import) time.
+    Kernels use ``error_model="numpy"`` (IEEE division, no per-division
+    checks); every division in them has a guarded denominator.
     """
     kwargs.setdefault("error_model", "numpy")  # no ZeroDivisionError checks in hot loops
 
     def wrap(f):
+        global _CACHE_WARNED
         try:
             return numba.njit(cache=True, **kwargs)(f)
         except RuntimeError as exc:  # no cache locator available
-            warnings.warn(
-                f"numba cannot cache {f.__name__} ({exc}); compiling without a cache. "
-                f"Set NUMBA_CACHE_DIR to a writable directory (now "
-                f"{os.environ.get('NUMBA_CACHE_DIR', 'unset')}).",
-                stacklevel=2,
-            )
+            if not _CACHE_WARNED:
+                _CACHE_WARNED = True
+                warnings.warn(
+                    f"numba cannot cache {f.__name__} ({exc}); fusion's kernels are compiled "
+                    "without a cache (each new process compiles them on first use). "
+                    "Set NUMBA_CACHE_DIR to a writable directory (now "
+                    f"{os.environ.get('NUMBA_CACHE_DIR', 'unset')}).",
+                    stacklevel=2,
+                )
             return numba.njit(cache=False, **kwargs)(f)
 
     return wrap if fn is None else wrap(fn)
+
+
+#: Whether :func:`cached_njit` has warned about a missing cache in this process.
+_CACHE_WARNED = False
 
 
 @dataclass(frozen=True)
@@ -224,24 +237,21 @@ def _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols):
     xmax = xs
     ymin = ys
     ymax = ys
-    for k in range(2):
-        a = th - half if k == 0 else th + half
+    # Candidates: the two edge end points (k = 0, 1), then the arc's points at
+    # the axis directions 0, 90, 180, 270 degrees if inside the aperture.
+    for k in range(6):
+        if k < 2:
+            a = th - half if k == 0 else th + half
+        else:
+            a = 0.5 * math.pi * (k - 2)
+            if abs((a - th + math.pi) % (2.0 * math.pi) - math.pi) > half:
+                continue
         px = xs + r_far * math.cos(a)
         py = ys + r_far * math.sin(a)
         xmin = min(xmin, px)
         xmax = max(xmax, px)
         ymin = min(ymin, py)
         ymax = max(ymax, py)
-    for k in range(4):
-        a = 0.5 * math.pi * k
-        d = (a - th + math.pi) % (2.0 * math.pi) - math.pi
-        if abs(d) <= half:
-            px = xs + r_far * math.cos(a)
-            py = ys + r_far * math.sin(a)
-            xmin = min(xmin, px)
-            xmax = max(xmax, px)
-            ymin = min(ymin, py)
-            ymax = max(ymax, py)
     # Clip in floating point first: a pose far off the grid must not overflow int.
     c0 = max(math.floor((xmin - ox) / res - 0.5), 0.0)
     c1 = min(math.ceil((xmax - ox) / res - 0.5), cols - 1.0)
@@ -353,7 +363,11 @@ def _cell_phi(dx, dy, c, s, r, has_band, r_far, free_end, kappa, w_free, half, t
 
 @cached_njit
 def _bayes_cell(lo, obs, i, j, po, pe, lo_min, lo_max):
-    """Log-odds update l += logit(P_s) - l0, l0 = 0, clamped (OctoMap)."""
+    """Log-odds update l += logit(P_s) − l0, l0 = 0, clamped (MODEL.md eqs. (4)–(5) section).
+
+    P_s = ½ + ½(Φ_o − Φ_e) (MODEL.md, "From evidence to each grid"), kept in
+    [P_EPS, 1 − P_EPS] so that Φ = 1 saturates instead of giving ±inf.
+    """
     # logit(½ + ½x) = log((1 + x)/(1 − x)), x = Φ_o − Φ_e; float32 log is
     # accurate enough for a float32 grid and about twice as fast as double.
     x = min(max(po - pe, 2.0 * P_EPS - 1.0), 1.0 - 2.0 * P_EPS)
@@ -368,9 +382,11 @@ def _ds_cell(m, kk, obs, i, j, so, se):
     """Dempster's rule, MODEL.md eqs. (11)–(12) corrected, grid G with sensor S, in place.
 
     The unnormalised masses are divided by their own sum, which equals 1 − K
-    when both inputs sum to 1 and also removes float32 drift. Where that
-    normaliser is below ``K_FLOOR`` (total conflict) the update is skipped:
-    the cell keeps its masses and K is still recorded.
+    when both inputs sum to 1 and also removes float32 drift. **Total conflict
+    rule (skip)**: where that normaliser is below ``K_FLOOR`` (K = 1 needs
+    m_o = 1 on one side and m_e = 1 on the other) the reading is dropped as
+    an outlier: the cell keeps its masses, K is still added to the conflict
+    layer and the cell is marked observed. No division by zero, no NaN.
     """
     go = float(m[i, j, 0])
     ge = float(m[i, j, 1])
@@ -650,8 +666,11 @@ def apply_scan(
 ) -> int:
     """Apply one scan to a :class:`~fusion.BayesGrid` and/or a :class:`~fusion.DSGrid`.
 
-    One pass over each beam's footprint computes the evidence once and feeds
-    both grids (used by :class:`~fusion.Mapper`). The whole scan is validated
+    One pass over each beam's footprint computes the evidence once (MODEL.md
+    eqs. (1)–(3), corrected, as in :func:`sonar_evidence`, same edge cases)
+    and feeds both grids (used by :class:`~fusion.Mapper`): the Bayes
+    log-odds update with P_s = ½ + ½(Φ_o − Φ_e) and Dempster's rule, eqs.
+    (11)–(12) corrected, with the skip rule at total conflict. The whole scan is validated
     before any grid changes. ``model=None`` uses :meth:`SonarModel.from_scan`.
 
     Returns

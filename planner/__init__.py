@@ -6,7 +6,7 @@ corrected forms of ``shared/MODEL.md`` (see ``docs/planner.md``).
 """
 
 from .coverage import coverage_waypoints
-from .descent import PlannerConfig, PlanResult, PlanStatus, plan
+from .descent import PlannerConfig, PlanResult, PlanStatus, plan, shortcut
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .grid import astar, astar_length, navigation_function, path_length
@@ -28,4 +28,5 @@ __all__ = [
     "path_length",
     "path_metrics",
     "plan",
+    "shortcut",
 ]

@@ -34,13 +34,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from fusion.types import GridSpec
 
 from .field import FieldConfig, PotentialField, _check_point
 from .grid import navigation_function
 
-__all__ = ["PlanResult", "PlanStatus", "PlannerConfig", "plan"]
+__all__ = ["PlanResult", "PlanStatus", "PlannerConfig", "plan", "shortcut"]
 
 _NB8 = ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
 
@@ -89,6 +90,10 @@ class PlannerConfig:
         fraction of the distance walked in it.
     stall_steps : int, default 300
         Stalled when the lowest U seen has not dropped for this many steps.
+    smooth : bool, default False
+        Post-process the path with :func:`shortcut` (loops cut, then greedy
+        line-of-sight shortcuts checked against the inflated obstacles). Off
+        by default so the path is the descent itself, as in the paper.
     """
 
     field: FieldConfig = field(default_factory=FieldConfig)
@@ -103,6 +108,7 @@ class PlannerConfig:
     oscillation_window: int = 20
     oscillation_tol: float = 0.1
     stall_steps: int = 300
+    smooth: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.field, FieldConfig):
@@ -128,6 +134,10 @@ class PlannerConfig:
             )
         if not (isinstance(self.stall_steps, int | np.integer) and self.stall_steps >= 1):
             raise ValueError("PlannerConfig.stall_steps must be an int >= 1")
+        for name in ("escape", "navigation_fallback", "smooth"):
+            v = getattr(self, name)
+            if not isinstance(v, bool | np.bool_):
+                raise ValueError(f"PlannerConfig.{name} must be a bool, got {v!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,7 +204,8 @@ class _Descent:
         return int((y - self.oy) // self.res), int((x - self.ox) // self.res)
 
     def force(self, x: float, y: float) -> tuple[float, float]:
-        # Scalar twin of PotentialField.force (the loop is per step).
+        # Eq. (16), F = F_att + F_rep: scalar twin of PotentialField.force
+        # (same bilinear F_rep, exact F_att; the loop is per step).
         u = min(max((x - self.ox) / self.res - 0.5, 0.0), self.w - 1.0)
         v = min(max((y - self.oy) / self.res - 0.5, 0.0), self.h - 1.0)
         c0 = min(int(u), max(self.w - 2, 0))
@@ -387,6 +398,13 @@ def plan(
 ) -> PlanResult:
     """Depth-first planning on a map: steepest descent of U (eqs. 13–16), escapes optional.
 
+    Follows F = −∇U of eq. (16), corrected per MODEL.md, in steps of
+    ``config.step`` (see the module doc). Departures from the paper: the
+    steps follow the interpolated force (not the cell neighbourhood); stalls
+    are detected and named; with ``config.escape`` (default) they are escaped
+    by random walks and the wavefront fallback; ``config.smooth`` shortcuts
+    the result (:func:`shortcut`).
+
     Parameters
     ----------
     map : (H, W) array_like
@@ -467,4 +485,94 @@ def plan(
         if run.steps >= cfg.max_steps:
             status = PlanStatus.BUDGET_EXHAUSTED
             break
-    return done(np.column_stack([run.xs, run.ys]), status, escapes)
+    path = np.column_stack([run.xs, run.ys])
+    if cfg.smooth:
+        path = shortcut(path, fld)
+    return done(path, status, escapes)
+
+
+def shortcut(path, field: PotentialField) -> np.ndarray:
+    """Cut loops and shortcut a path by line of sight on the field's inflated free space.
+
+    Not from the paper (its descent path is used as is): a post-process for
+    paths that escaped local minima, whose random walks and wavefront moves
+    leave loops and cell-to-cell zig-zags. Two passes, both keeping the
+    endpoints and every segment's clearance ≥ the robot radius (each new
+    segment is checked with :meth:`PotentialField.segment_admissible`, the
+    same test as the descent's steps):
+
+    1. loop erasure: from each kept vertex, jump to the last later vertex
+       within one cell of it (a return to where the path already was);
+    2. greedy shortcut: from each kept vertex, jump to a far later vertex
+       whose straight segment stays admissible (galloping search).
+
+    Parameters
+    ----------
+    path : (N, 2) array_like
+        World path whose segments are admissible in ``field`` (as ``plan``
+        returns them).
+    field : PotentialField
+        The field the path was planned on (its obstacles and inflation).
+
+    Returns
+    -------
+    (N', 2) float64
+        A sub-sequence of the vertices, N' ≤ N, never longer than ``path``.
+    """
+    p = np.asarray(path, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 1:
+        raise ValueError(f"path must have shape (N, 2) with N >= 1, got {p.shape}")
+    if not isinstance(field, PotentialField):
+        raise ValueError(f"field must be a PotentialField, got {type(field).__name__}")
+    if p.shape[0] < 3:
+        return p.copy()
+    ok = field.segment_admissible
+    # Pass 2 first tries the conservative test (all samples in wholly
+    # admissible cells, one numpy look-up), the exact one only where it fails.
+    safe = field.segment_safe
+    # 1. Loop erasure.
+    tree = cKDTree(p)
+    near = tree.query_ball_point(p, r=field.spec.resolution)
+    keep = []
+    i, n = 0, p.shape[0]
+    while i < n - 1:
+        keep.append(i)
+        nxt = i + 1
+        for j in sorted(near[i], reverse=True):
+            if j <= i + 1:
+                break
+            if ok(p[i, 0], p[i, 1], p[j, 0], p[j, 1]):
+                nxt = j
+                break
+        i = nxt
+    keep.append(n - 1)
+    q = p[keep]
+    # 2. Greedy line-of-sight shortcut. From each anchor the farthest vertex
+    # is searched by galloping then bisection (visibility is not monotone
+    # along the path, so this finds a far visible vertex, not always the
+    # farthest); every accepted segment is checked, and O(log N) checks per
+    # anchor instead of N keep long paths cheap.
+    def visible(a: int, b: int) -> bool:
+        x0, y0, x1, y1 = q[a, 0], q[a, 1], q[b, 0], q[b, 1]
+        return safe(x0, y0, x1, y1) or ok(x0, y0, x1, y1)
+
+    out = [0]
+    a, last = 0, len(q) - 1
+    while a < last:
+        lo, hi, k = a + 1, last + 1, 1  # lo visible (a path segment), hi not (or past the end)
+        while lo < last:
+            j = min(lo + k, last)
+            if visible(a, j):
+                lo, k = j, 2 * k
+            else:
+                hi = j
+                break
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if visible(a, mid):
+                lo = mid
+            else:
+                hi = mid
+        out.append(lo)
+        a = lo
+    return q[out]

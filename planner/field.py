@@ -34,6 +34,8 @@ _UNKNOWN_MODES = ("free", "obstacle", "cost")
 # pointing away from the obstacle so interpolation near the zone stays sane.
 _RHO_FLOOR_CELLS = 0.25
 _HALF_DIAG = math.sqrt(0.5)
+# Segments sampled at more points than this are checked with numpy, not a loop.
+_VECTOR_SAMPLES = 16
 
 
 def _sweep_margin(radius_plus_half: float, seg: float) -> float:
@@ -225,7 +227,12 @@ class PotentialField:
 
     @cached_property
     def U_rep(self) -> np.ndarray:
-        """Eq. (15): ``½ η (1/ρ − 1/ρ0)²`` for 0 < ρ ≤ ρ0, 0 beyond ρ0, ``inf`` where ρ ≤ 0."""
+        """Eq. (15), corrected per MODEL.md: ``½ η (1/ρ − 1/ρ0)²`` for 0 < ρ ≤ ρ0, 0 beyond ρ0.
+
+        ρ is measured from the inflated obstacle boundary (MODEL.md: ρ0 from
+        the boundary, not the centre). Departure: ``inf`` where ρ ≤ 0, which
+        the paper leaves undefined (the robot's disc would touch an obstacle).
+        """
         return self._urep_of_rho(self.distance)
 
     def _urep_of_rho(self, rho: np.ndarray) -> np.ndarray:
@@ -247,7 +254,11 @@ class PotentialField:
 
     @cached_property
     def U(self) -> np.ndarray:
-        """Eq. (13): ``U = U_att + U_rep`` (+ unknown cost), ``inf`` on cells not ``free``."""
+        """Eq. (13): ``U = U_att + U_rep``, ``inf`` on cells not ``free``.
+
+        Departure: plus :attr:`U_cost` on unknown cells in "cost" mode (the
+        paper has no unknown cells).
+        """
         u = self.U_att + self.U_rep + self.U_cost
         return np.where(self.free, u, np.inf)
 
@@ -340,9 +351,11 @@ class PotentialField:
     def force(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Eq. (16), corrected: ``F = −∇U = F_att + F_rep`` at world points.
 
-        F_att = −ξ (x − goal) is evaluated exactly; F_rep (and the unknown cost
-        force) is bilinearly interpolated between cell centres (clamped at the
-        grid's outer half cell).
+        F_att = −ξ (x − goal) is evaluated exactly. Departures: F_rep (and the
+        unknown cost force) is bilinearly interpolated between cell centres
+        (clamped at the grid's outer half cell), and inside the forbidden zone
+        (ρ ≤ 0, where eq. (15) is singular) ρ is floored at ¼ cell so the
+        force stays finite and points away from the obstacle.
 
         Parameters
         ----------
@@ -396,7 +409,7 @@ class PotentialField:
         return cKDTree(np.column_stack([bx, by]))
 
     def rho_at(self, x, y) -> np.ndarray:
-        """ρ at arbitrary world points, metres (same convention as :attr:`distance`).
+        """ρ of eq. (15) at arbitrary world points, metres (same convention as :attr:`distance`).
 
         Exact nearest obstacle cell centre from a k-d tree over the obstacle
         cells that border free space; off-grid points get ``-inf``.
@@ -425,7 +438,10 @@ class PotentialField:
         return out
 
     def potential(self, x, y) -> np.ndarray:
-        """U at arbitrary world points: exact U_att, U_rep from :meth:`rho_at`, cost of the cell."""
+        """U of eqs. (13)–(15) at arbitrary world points: exact U_att, U_rep from :meth:`rho_at`.
+
+        Plus the unknown cost of the point's cell ("cost" mode); ``inf`` off the grid.
+        """
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         rho = self.rho_at(x, y)
@@ -467,11 +483,50 @@ class PotentialField:
             if self.distance.item(r, c) - _HALF_DIAG * res - length > self.point_margin:
                 return True
         n = max(1, math.ceil(length / self.sample_spacing))
+        if n > _VECTOR_SAMPLES:
+            return self._samples_admissible(x0, y0, x1, y1, n)
         for k in range(1, n + 1):
             t = k / n
             if not self.admissible(x0 + t * (x1 - x0), y0 + t * (y1 - y0)):
                 return False
         return True
+
+    def segment_safe(self, x0: float, y0: float, x1: float, y1: float) -> bool:
+        """Conservative :meth:`segment_admissible`: all samples in wholly admissible cells.
+
+        Never true where :meth:`segment_admissible` is false; it may be false
+        within about a cell of the inflated obstacles, where the exact test
+        would pass. Vectorised, for the long segments of path shortcuts.
+        """
+        n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / self.sample_spacing))
+        t = np.arange(0, n + 1) / n
+        r, c = self.spec.world_to_cell(x0 + t * (x1 - x0), y0 + t * (y1 - y0), check=False)
+        if not self.spec.in_bounds(r, c).all():
+            return False
+        return bool(self._safe[r, c].all())
+
+    def _samples_admissible(self, x0: float, y0: float, x1: float, y1: float, n: int) -> bool:
+        # Vectorised twin of the scalar loop for long segments (path shortcuts):
+        # the same samples and the same rule as :meth:`admissible`.
+        t = np.arange(1, n + 1) / n
+        x = x0 + t * (x1 - x0)
+        y = y0 + t * (y1 - y0)
+        spec = self.spec
+        r, c = spec.world_to_cell(x, y, check=False)
+        if not spec.in_bounds(r, c).all():
+            return False
+        safe = self._safe[r, c]
+        if safe.all():
+            return True
+        if not self._maybe[r, c].all():
+            return False
+        unsure = ~safe
+        if self.obstacles[r[unsure], c[unsure]].any():
+            return False
+        # rho_at without its off-grid and inside-obstacle cases (settled above).
+        d, _ = self._tree.query(np.column_stack([x[unsure], y[unsure]]))
+        rho = d - 0.5 * spec.resolution - self.config.robot_radius
+        return bool((rho > self.point_margin).all())
 
     def _on_grid(self, x: float, y: float) -> bool:
         xmin, xmax, ymin, ymax = self._extent

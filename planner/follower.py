@@ -58,6 +58,11 @@ class FollowerConfig:
             )
 
 
+# Segments shorter than this (m) count as points: L² of a sub-nanometre
+# segment can underflow to 0 and make the projection NaN.
+_MIN_SEG = 1e-9
+
+
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -122,14 +127,14 @@ class PathFollower:
                 break
             a = self.path[i]
             L = self._len[i]
-            if L > 0:
+            if L > _MIN_SEG:
                 t = ((x - a[0]) * self._seg[i, 0] + (y - a[1]) * self._seg[i, 1]) / (L * L)
                 t = min(max(t, 0.0), 1.0)
             else:
                 t = 0.0
             s = self._cum[i] + t * L
             if s < self._s:
-                s, t = self._s, (self._s - self._cum[i]) / L if L > 0 else 0.0
+                s, t = self._s, (self._s - self._cum[i]) / L if L > _MIN_SEG else 0.0
             px, py = a[0] + t * self._seg[i, 0], a[1] + t * self._seg[i, 1]
             d = math.hypot(x - px, y - py)
             if d < best_d:
@@ -141,7 +146,7 @@ class PathFollower:
         i = int(np.searchsorted(self._cum, s, side="right") - 1)
         i = min(max(i, 0), len(self._len) - 1)
         L = self._len[i]
-        t = (s - self._cum[i]) / L if L > 0 else 0.0
+        t = (s - self._cum[i]) / L if L > _MIN_SEG else 0.0
         a = self.path[i]
         return a[0] + t * self._seg[i, 0], a[1] + t * self._seg[i, 1]
 

@@ -15,13 +15,20 @@ Physics/Task split, Gymnasium-Robotics' ``PointMaze`` style):
 No OpenGL context is opened before the first camera frame: the World's
 renderer is created lazily by ``World.stereo()``, which this module only calls
 from ``reset``/``step``/``render``. A vector env that forks its workers
-(``AsyncVectorEnv``'s default on Linux) therefore never inherits a GL context.
+(``AsyncVectorEnv``'s default on Linux) therefore never inherits a GL context
+from a dummy env. A process forked *after* its parent opened a GL context
+cannot render at all (the driver's state is copied without its threads, and
+the first GL call blocks forever): such an env raises
+:class:`sim.GLUnavailableError` in ``reset`` instead of hanging
+(:func:`_check_gl_after_fork`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import sys
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -34,6 +41,8 @@ from scipy import ndimage
 import fusion
 from fusion import GridSpec, Landmarks
 
+from . import _gl
+from ._gl import GLUnavailableError
 from .world import World, WorldConfig, make_world
 
 __all__ = ["OfficeNavEnv"]
@@ -54,6 +63,55 @@ RENDER_PX_PER_M = 40.0
 
 _FUSION = ("bayes", "ds")
 _OPTION_KEYS = frozenset({"start", "goal"})
+
+
+#: ``(child pid, parent pid)`` when this process was forked from one that had
+#: already opened an OpenGL context (set by :func:`_note_fork`), else None.
+_GL_FORKED: tuple[int, int] | None = None
+
+
+def _process_has_gl() -> bool:
+    """Whether this process has initialised OpenGL (an EGL display, or any backend checked)."""
+    egl = sys.modules.get("mujoco.egl")
+    if egl is not None and getattr(egl, "EGL_DISPLAY", None) is not None:
+        return True  # an EGL display, with its driver threads, lives in this process
+    # Other backends (OSMesa, GLFW) keep no module-level handle: a context
+    # made through sim._gl.check_gl (every World renderer is) is the evidence.
+    return _gl._checked is not None and os.environ.get("MUJOCO_GL", "egl").lower() != "egl"
+
+
+def _note_fork() -> None:
+    """``os.register_at_fork`` hook, run in the child: remember an inherited GL state."""
+    global _GL_FORKED
+    if _GL_FORKED is None and _process_has_gl():
+        _GL_FORKED = (os.getpid(), os.getppid())
+
+
+if hasattr(os, "register_at_fork"):  # POSIX
+    os.register_at_fork(after_in_child=_note_fork)
+
+
+def _check_gl_after_fork() -> None:
+    """Raise instead of hanging when this process inherited its parent's GL state by fork.
+
+    Mesa's EGL (llvmpipe) keeps worker threads behind every display; ``fork``
+    copies the display but not the threads, so the child's first GL call
+    waits for them forever. Nothing in the child can repair that (neither a
+    fresh ``eglInitialize`` nor ``eglTerminate``: both block), so fail loudly.
+
+    Raises
+    ------
+    sim.GLUnavailableError
+        Naming the fix: a ``forkserver`` or ``spawn`` start method.
+    """
+    if _GL_FORKED is not None and _GL_FORKED[0] == os.getpid():
+        raise GLUnavailableError(
+            f"this process (pid {_GL_FORKED[0]}) was forked from pid {_GL_FORKED[1]} after that "
+            "process had opened an OpenGL context; rendering here would hang forever (the GL "
+            "driver's threads do not survive fork). Start the workers with "
+            "gymnasium.vector.AsyncVectorEnv(..., context='forkserver') (or 'spawn'), or create "
+            "the vector env before anything renders in the parent"
+        )
 
 
 def _wrap(theta: float) -> float:
@@ -332,12 +390,24 @@ class OfficeNavEnv(gym.Env):
         unknown = set(options) - _OPTION_KEYS
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: 'start', 'goal'")
+        if self._needs_gl:
+            _check_gl_after_fork()  # fail here, not hang in the first render
         world_seed = int(self.np_random.integers(2**31 - 1))
         self._prepare_world(world_seed)
-        start, goal = self._task(options)
         assert self._world is not None
         assert self._spec is not None
-        self._world.reset(start)
+        for attempt in range(20):
+            start, goal = self._task(options)
+            try:
+                self._world.reset(start)
+                break
+            except ValueError:
+                # The grid misses geoms thinner than a cell (a 3 cm desk panel
+                # between cell centres), so a drawn start can still touch one:
+                # draw again (the World checks real contacts). A given start
+                # that touches something is the caller's error.
+                if options.get("start") is not None or attempt == 19:
+                    raise
         self._goal = goal
         kw = {} if self._t_o is None else {"t_o": self._t_o}
         self._mapper = fusion.Mapper(self._spec, sonar_model=self._sonar_model, **kw)
@@ -475,21 +545,44 @@ class OfficeNavEnv(gym.Env):
     def current_map(self) -> np.ndarray:
         """Return the selected fused map over the whole grid, float32 in [0, 1] (read-only).
 
-        P(occupied) of the Bayes fused map, or BetP(o) of the DS fused map.
-        Computed once per step and cached.
+        P(occupied) of the Bayes fused map (``mapper.bayes_fused()``), or
+        BetP(o) of the DS fused map (``pignistic(mapper.ds_fused()[0])``).
+        Computed on demand, at most once per step (cached); the observation's
+        crop does not need it (:meth:`_fused_window` computes only its window).
         """
         if self._mapper is None:
             raise RuntimeError("no map yet: call reset() first")
         if self._map_cache is None or self._map_cache[0] != self._steps:
-            if self._fusion == "bayes":
-                m = np.asarray(self._mapper.bayes_fused(), dtype=np.float32)
-            else:
-                masses, _ = self._mapper.ds_fused()
-                m = np.asarray(fusion.pignistic(masses), dtype=np.float32)
-            m = np.clip(m, 0.0, 1.0)
+            m = self._fused_window(slice(None), slice(None))
             m.setflags(write=False)
             self._map_cache = (self._steps, m)
         return self._map_cache[1]
+
+    def _fused_window(self, rows: slice, cols: slice) -> np.ndarray:
+        """Return the selected fused map over ``grid[rows, cols]``, float32 in [0, 1].
+
+        The fusion rules are cell by cell, so a window computed alone is
+        bit-identical to the same window of the whole map (tested); the
+        per-step crop costs its window instead of the grid.
+        """
+        assert self._mapper is not None
+        mp = self._mapper
+        if self._fusion == "bayes":
+            # BayesGrid.prob() on the window: P = 1 / (1 + e^(−l)), float32.
+            p1 = (1.0 / (1.0 + np.exp(-mp.bayes_sonar.log_odds[rows, cols]))).astype(np.float32)
+            if self._use_sift:
+                p2 = (1.0 / (1.0 + np.exp(-mp.bayes_sift.log_odds[rows, cols]))).astype(np.float32)
+                m = fusion.bayes_fuse(p1, p2, mp.t_o)
+            else:
+                # The SIFT grid stays at P = ½, neutral in eq. (5): the fused map
+                # is threshold(P_sonar) exactly (t·½ / (t·½ + (1 − t)·½) = t in
+                # float64 for a float32 t), at half the cost.
+                m = fusion.threshold(p1, mp.t_o)
+        else:
+            masses, _ = fusion.ds_combine(mp.ds_sonar.masses[rows, cols],
+                                          mp.ds_sift.masses[rows, cols])
+            m = fusion.pignistic(masses)
+        return np.clip(np.asarray(m, dtype=np.float32), 0.0, 1.0)
 
     def map_metrics(self) -> dict[str, dict[str, float]]:
         """Metrics of both methods' maps against the ground truth (``fusion.map_metrics``).
@@ -644,12 +737,22 @@ class OfficeNavEnv(gym.Env):
         self._mapper.add_scan(self._scan)
         stereo_due = self._use_sift and self._steps % self._stereo_every == 0
         if stereo_due or self._camera_obs:
-            self._frame = self._world.stereo()
+            self._frame = self._stereo()
             self._frame_step = self._steps
         if stereo_due:
             lm = self._mapper.add_stereo(self._frame)
             self._landmarks = [*self._landmarks[-4:], lm]
         self._map_cache = None
+
+    def _stereo(self):
+        assert self._world is not None
+        _check_gl_after_fork()
+        return self._world.stereo()
+
+    @property
+    def _needs_gl(self) -> bool:
+        """Whether this env will render (SIFT, camera images or ``render()``)."""
+        return self._use_sift or self._camera_obs or self.render_mode is not None
 
     def _goal_distance(self) -> float:
         p = self.pose()
@@ -675,7 +778,6 @@ class OfficeNavEnv(gym.Env):
     def _crop(self, pose: np.ndarray) -> np.ndarray:
         """Egocentric, heading-aligned crop of the selected map (bilinear, ½ off the map)."""
         assert self._spec is not None
-        grid = self.current_map()
         n = self._map_size
         half = (n - 1) / 2.0
         res = self._res
@@ -689,6 +791,22 @@ class OfficeNavEnv(gym.Env):
             [c * k, -s * k, (pose[0] - ox) / gres - 0.5 - half * k * (c - s)],
             [s * k, c * k, (pose[1] - oy) / gres - 0.5 - half * k * (s + c)],
         ])
+        # Only the grid window under the rotated crop (its corners' bounding
+        # box, one cell of margin for the bilinear neighbours) is fused.
+        corners = m @ np.array([[0, n - 1, 0, n - 1], [0, 0, n - 1, n - 1], [1, 1, 1, 1]])
+        h, w = self._spec.shape
+        c0 = min(w, max(0, math.floor(corners[0].min()) - 1))
+        c1 = min(w, max(0, math.ceil(corners[0].max()) + 2))
+        r0 = min(h, max(0, math.floor(corners[1].min()) - 1))
+        r1 = min(h, max(0, math.ceil(corners[1].max()) + 2))
+        if c1 <= c0 or r1 <= r0:  # the whole crop is off the map
+            return np.full((n, n), UNKNOWN, np.float32)
+        if self._map_cache is not None and self._map_cache[0] == self._steps:
+            grid = self._map_cache[1][r0:r1, c0:c1]
+        else:
+            grid = self._fused_window(slice(r0, r1), slice(c0, c1))
+        m[0, 2] -= c0
+        m[1, 2] -= r0
         out = cv2.warpAffine(
             np.ascontiguousarray(grid, dtype=np.float32), m, (n, n),
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
@@ -764,7 +882,7 @@ class OfficeNavEnv(gym.Env):
 
         # The camera view beside the map, scaled to the map's height.
         if self._frame is None or self._frame_step != self._steps:
-            self._frame = self._world.stereo()
+            self._frame = self._stereo()
             self._frame_step = self._steps
         left = np.asarray(self._frame.left, dtype=np.uint8)
         if left.ndim == 2:

@@ -29,18 +29,29 @@ class PotentialFieldPolicy:
     Every ``replan_every`` steps, on a new episode, when the path ahead runs
     into a cell the map now calls occupied, or when the follower reports the
     end of a path that does not reach the goal, it plans from the robot's
-    pose to the goal on ``env.unwrapped.current_map()`` with
-    :func:`planner.plan` (potential field, eqs. 13–16, with escapes); if that
-    fails it falls back to :func:`planner.astar` on the same map and
-    inflation, then with ``tight_factor`` × the inflation; if the goal is
-    cut off on the current map (a doorway seen from afar through a wide sonar
-    cone looks shut), it drives by A* to the reachable cell nearest the goal,
-    where the sonar sees better; if even that fails it turns in place,
-    sweeping the sonar, and tries again next step. Before planning, the
-    robot's own footprint and the goal's disk are marked free (the robot
-    stands there; the goal is free by the task's definition). Every path is
-    shortcut by line of sight on the same inflated free space (a descent
-    path that escaped a local minimum zig-zags). The path it follows is
+    pose to the goal on ``env.unwrapped.current_map()``. Each step of the
+    chain below is needed by the end-to-end test (``tests/env/
+    test_autopilot.py``: without any one of them the office's default goal is
+    missed or the robot collides), and ``stats`` counts how often each made
+    the path:
+
+    1. ``"plan"``: :func:`planner.plan` (potential field, eqs. 13–16, random
+       walks and the navigation-function fallback), which finds a route
+       whenever one exists at the robot's full inflation (so no plain A* here);
+    2. ``"astar_tight"``: :func:`planner.astar` with ``tight_factor`` × the
+       inflation: sonar blur narrows every doorway by about a cone's width;
+    3. ``"frontier"``: A* to the reachable cell nearest the goal, when the goal
+       is cut off on the current map (a doorway seen from afar through a
+       25° cone looks shut; close up the sonar sees through it);
+    4. ``"none"``: turn in place (one way), sweeping the sonar, and try again
+       next step.
+
+    Before planning, the robot's own footprint and the goal's disk are
+    marked free (the robot stands there; the goal is free by the task's
+    definition): without it the planner reports ``start_blocked`` whenever
+    the robot stands near a wall. Every path is shortcut by line of sight
+    (:func:`planner.shortcut`, on the inflation it was planned with): a
+    descent that escaped a local minimum zig-zags. The path it follows is
     set on ``env.unwrapped.planned_path`` for ``render()``.
 
     Parameters
@@ -57,8 +68,8 @@ class PotentialFieldPolicy:
     lookahead : float, default 2.0
         Metres of path ahead checked for new obstacles every step.
     tight_factor : float, default 0.75
-        Inflation (robot radius) factor of the second A* fallback, in (0, 1];
-        1 turns that fallback off.
+        Inflation (robot radius) factor of the ``"astar_tight"`` fallback, in
+        (0, 1]; 1 turns that fallback off.
 
     Examples
     --------
@@ -108,10 +119,10 @@ class PotentialFieldPolicy:
         self._since_plan = 0
         self._follower: planner.PathFollower | None = None
         self._path: np.ndarray | None = None
-        #: How the current path was made: "plan", "astar", "astar_tight", "frontier" or "none".
+        #: How the current path was made: "plan", "astar_tight", "frontier" or "none".
         self.source = "none"
         #: Counters over the policy's life: plans made by each method, failures.
-        self.stats = {"plan": 0, "astar": 0, "astar_tight": 0, "frontier": 0, "none": 0}
+        self.stats = {"plan": 0, "astar_tight": 0, "frontier": 0, "none": 0}
 
     @property
     def path(self) -> np.ndarray | None:
@@ -167,11 +178,9 @@ class PotentialFieldPolicy:
         if result is not None and result.reached and len(result.path) >= 2:
             path, source = np.asarray(result.path, dtype=np.float64), "plan"
         elif fld is not None:
-            found = planner.astar(fld, spec, start, goal)
-            if found is not None and len(found) >= 2:
-                path, source = np.asarray(found, dtype=np.float64), "astar"
-            tight = None
-            if path is None and self.tight_factor < 1.0:
+            # No plain A* on the same inflation: plan()'s navigation-function
+            # fallback already finds a route whenever one exists on this map.
+            if self.tight_factor < 1.0:
                 # Less inflation: sonar blur narrows every doorway by about
                 # the cone's width; the follower still keeps to the middle.
                 tight_cfg = dataclasses.replace(
@@ -190,7 +199,9 @@ class PotentialFieldPolicy:
                     if found is not None and len(found) >= 2:
                         path, source = np.asarray(found, dtype=np.float64), "frontier"
         if path is not None and fld is not None:
-            path = _shortcut(path, fld.free, spec)
+            # A descent that escaped local minima zig-zags and doubles back; a
+            # follower with a look-ahead would turn to and fro along it.
+            path = planner.shortcut(path, fld)
         self.stats[source] += 1
         self.source = source
         self._path = path
@@ -268,40 +279,3 @@ def _nearest_reachable(free: np.ndarray, spec, start, goal) -> tuple[float, floa
     if math.hypot(xs[i] - start[0], ys[i] - start[1]) < NEAR_M:
         return None  # already there: sweeping in place is what can help now
     return float(xs[i]), float(ys[i])
-
-
-def _segment_free(free: np.ndarray, spec, p0: np.ndarray, p1: np.ndarray) -> bool:
-    """Whether the straight segment crosses only free (inflated-map) cells, sampled at res/3."""
-    n = max(2, int(np.ceil(np.hypot(*(p1 - p0)) / (spec.resolution / 3.0))) + 1)
-    t = np.linspace(0.0, 1.0, n)
-    rows, cols = spec.world_to_cell(p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1]),
-                                    check=False)
-    inside = spec.in_bounds(rows, cols)
-    return bool(inside.all() and free[rows, cols].all())
-
-
-def _shortcut(path: np.ndarray, free: np.ndarray, spec) -> np.ndarray:
-    """Greedy line-of-sight shortcut of a path on the inflated free space.
-
-    A descent path that escaped local minima zig-zags cell to cell and can
-    double back; a follower with a look-ahead would then turn to and fro.
-    Dropping every vertex that a free straight segment can skip keeps the
-    path's clearance (segments are checked on the same inflated free space)
-    and its homotopy, and leaves one smooth polyline to follow.
-    """
-    if len(path) < 3:
-        return path
-    out = [path[0]]
-    anchor = 0
-    i = 1
-    while i < len(path):
-        if _segment_free(free, spec, path[anchor], path[i]):
-            i += 1
-            continue
-        # path[i] is not visible from the anchor: keep the last visible vertex.
-        anchor = max(i - 1, anchor + 1)
-        out.append(path[anchor])
-        i = anchor + 1
-    if not np.array_equal(out[-1], path[-1]):
-        out.append(path[-1])
-    return np.asarray(out, dtype=np.float64)

@@ -52,6 +52,9 @@ _CAPSULE_SAMPLES = 65
 #: Sides of the prism that stands in for a tilted cylinder's footprint.
 _CYLINDER_SIDES = 48
 
+#: How far past a sonar's last first echo its next fan is first cast, metres (see World.sonar).
+_CUTOFF_MARGIN = 0.5
+
 _OPENCV_FROM_MUJOCO_CAM = np.diag([1.0, -1.0, -1.0])
 
 
@@ -130,22 +133,27 @@ def _is_floor(model: mujoco.MjModel, g: int) -> bool:
     return model.geom(g).name == "floor" or model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
 
 
-def _static_bounds(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...] | None:
-    """World (xmin, ymin, xmax, ymax) of the static non-floor geoms, from their AABBs."""
-    lo = np.full(2, np.inf)
-    hi = np.full(2, -np.inf)
-    for g in range(model.ngeom):
-        if _is_floor(model, g):
-            continue
-        centre = model.geom_aabb[g, :3]
-        half = model.geom_aabb[g, 3:]
-        corners = np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T * half + centre
+_BOX_SIGNS = np.array(np.meshgrid(*[[-1.0, 1.0]] * 3)).reshape(3, -1).T
+
+
+def _aabb_xy_bounds(
+    model: mujoco.MjModel, data: mujoco.MjData, geoms
+) -> tuple[float, float, float, float] | None:
+    """World (xmin, ymin, xmax, ymax) of the given geoms' bounding boxes; None if no geoms."""
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for g in geoms:
+        corners = _BOX_SIGNS * model.geom_aabb[g, 3:] + model.geom_aabb[g, :3]
         world = corners @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
         lo = np.minimum(lo, world[:, :2].min(0))
         hi = np.maximum(hi, world[:, :2].max(0))
     if not np.all(np.isfinite(lo)):
         return None
     return (lo[0], lo[1], hi[0], hi[1])
+
+
+def _static_bounds(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...] | None:
+    """World (xmin, ymin, xmax, ymax) of the static non-floor geoms, from their AABBs."""
+    return _aabb_xy_bounds(model, data, [g for g in range(model.ngeom) if not _is_floor(model, g)])
 
 
 def _add_floor_and_light(spec: mujoco.MjSpec, scene_name: str) -> None:
@@ -266,6 +274,10 @@ def make_world(
     spec.option.timestep = config.timestep
     # implicitfast integrates the velocity actuators' damping implicitly: stable up to 10 ms.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Elliptic friction cones: the default pyramidal cone's edges lie along the world axes,
+    # so tyre grip depended on the heading and a straight command at 0.75 m/s curved by up
+    # to 0.05 rad in 2.5 s; elliptic cones are isotropic (no curving) at about the same cost.
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     glob = spec.visual.global_
     glob.offwidth = max(int(glob.offwidth), config.camera_width)
     glob.offheight = max(int(glob.offheight), config.camera_height)
@@ -533,10 +545,19 @@ class World:
         self._ray_local = np.stack(
             [np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1
         ).reshape(-1, 3)
+        self._ray_local_t = np.ascontiguousarray(self._ray_local.T)  # (3, nray)
         nray, nsonar = self._ray_local.shape[0], len(self._sonar_sites)
         self._ray_geom = np.zeros((nsonar, nray), np.int32)
         self._ray_dist = np.zeros((nsonar, nray), np.float64)
         self._ray_normal = np.zeros((nsonar, 3 * nray), np.float64)
+        # Rays whose nearest hit is not an echo: floor geoms, and (index -1) no hit at all.
+        self._ray_ignored = np.append(floor, True)
+        # Per-sonar cutoff of the next scan's first ray pass (see sonar()). Only
+        # for fans that never point down: MuJoCo's cutoff culls a plane by its
+        # centre (bounding radius 0), so a floor hit could appear in one pass
+        # and not the other, and floor hits are not echoes.
+        self._cutoff_shortcut = min(config.sonar_elevations_deg) >= 0.0
+        self._ray_cutoff = np.full(nsonar, config.sonar_max_range)
         self._floor_z = self._floor_height()
         mujoco.mj_kinematics(m, self.data)
         self._floor_rect = self._floor_extent()
@@ -599,14 +620,10 @@ class World:
             lo, hi = np.minimum(lo, world[:, :2].min(0)), np.maximum(hi, world[:, :2].max(0))
         if np.all(np.isfinite(lo)):
             return (lo[0], lo[1], hi[0], hi[1])
-        for g in np.flatnonzero(self._obstacle_geom):
-            c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
-            corners = np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T * h + c
-            world = corners @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
-            lo, hi = np.minimum(lo, world[:, :2].min(0)), np.maximum(hi, world[:, :2].max(0))
-        if not np.all(np.isfinite(lo)):
+        bounds = _aabb_xy_bounds(m, d, np.flatnonzero(self._obstacle_geom))
+        if bounds is None:
             return (-5.0, -5.0, 5.0, 5.0)
-        return (lo[0] - 0.5, lo[1] - 0.5, hi[0] + 0.5, hi[1] + 0.5)
+        return (bounds[0] - 0.5, bounds[1] - 0.5, bounds[2] + 0.5, bounds[3] + 0.5)
 
     def _free_start(self) -> np.ndarray:
         from scipy import ndimage
@@ -763,60 +780,89 @@ class World:
         The optional noise (config) is applied in this order: specular misses on
         oblique echoes, dropouts, then Gaussian range noise σ = range_sigma_rel·r
         (a noisy range at or beyond ``max_range`` becomes no echo; ranges are clipped at 0).
+
+        Notes
+        -----
+        Speed, with readings unchanged: ``mj_multiRay`` spends most of a call
+        bounding every geom within its ``cutoff``, so each fan is first cast
+        with a cutoff just past this sonar's previous first echo. The cutoff
+        drops only geoms whose bounding sphere lies wholly beyond it, so a
+        first echo found at or inside it is the one a ``max_range`` cast finds;
+        a fan that finds none there is cast again with ``max_range``. Surface
+        normals are only computed when specular misses are on.
         """
         m, d, cfg = self.model, self.data, self.config
         self._sync_kinematics()
         sites = self._sonar_sites
         n, nray = len(sites), self._ray_local.shape[0]
+        R = cfg.sonar_max_range
         pnts = d.site_xpos[sites]
         rots = d.site_xmat[sites].reshape(n, 3, 3)
-        dirs = np.einsum("sij,kj->ski", rots, self._ray_local)  # (n, nray, 3) world
+        dirs = np.matmul(rots, self._ray_local_t).transpose(0, 2, 1)  # (n, nray, 3) world
         flat_dirs = dirs.reshape(n, 3 * nray)
-        geom, dist, normal = self._ray_geom, self._ray_dist, self._ray_normal
-        for i in range(n):
+        geom, dist = self._ray_geom, self._ray_dist
+        normal = self._ray_normal if cfg.specular_prob > 0 else None
+        cutoff = self._ray_cutoff if self._cutoff_shortcut else np.full(n, R)
+        groups, base = self._ray_groups, self._base
+
+        def cast(i: int, cut: float) -> None:
             mujoco.mj_multiRay(
                 m,
                 d,
                 pnts[i],
                 flat_dirs[i],
-                self._ray_groups,
+                groups,
                 1,
-                self._base,
+                base,
                 geom[i],
                 dist[i],
-                normal[i],
+                None if normal is None else normal[i],
                 nray,
-                cfg.sonar_max_range,
+                cut,
             )
-        hit = (geom >= 0) & (dist >= 0) & ~self._floor_geom[np.maximum(geom, 0)]
-        dist_hit = np.where(hit, dist, np.inf)
+
+        for i in range(n):
+            cast(i, cutoff[i])
+        dist_hit = np.where(self._ray_ignored[geom], np.inf, dist)
         k = np.argmin(dist_hit, axis=1)
         rows = np.arange(n)
         ranges = dist_hit[rows, k]
-        nrm = normal.reshape(n, nray, 3)[rows, k]
-        cos_inc = np.abs(np.einsum("si,si->s", nrm, dirs[rows, k]))
-        incidence = np.where(np.isfinite(ranges), np.arccos(np.minimum(cos_inc, 1.0)), 0.0)
+        redo = np.flatnonzero(~(ranges <= cutoff) & (cutoff < R))
+        if redo.size:
+            for i in redo:
+                cast(i, R)
+            dist_hit[redo] = np.where(self._ray_ignored[geom[redo]], np.inf, dist[redo])
+            k[redo] = np.argmin(dist_hit[redo], axis=1)
+            ranges[redo] = dist_hit[redo, k[redo]]
+        no_echo = ~(ranges < R)
+        if self._cutoff_shortcut:
+            # Half a metre past the last echo: measured on the office drive
+            # (benchmarks/bench_world.py), fewer than one fan in 50 is cast twice.
+            self._ray_cutoff = np.where(no_echo, R, np.minimum(ranges + _CUTOFF_MARGIN, R))
         poses = np.column_stack([pnts[:, 0], pnts[:, 1], np.arctan2(rots[:, 1, 0], rots[:, 0, 0])])
-        no_echo = ~(ranges < cfg.sonar_max_range)
         if cfg.specular_prob > 0 or cfg.dropout_prob > 0 or cfg.range_sigma_rel > 0:
             # Fixed draws per scan, so the stream does not depend on what was seen.
             u_spec, u_drop = self._rng.random(n), self._rng.random(n)
             z = self._rng.standard_normal(n)
-            oblique = incidence > math.radians(cfg.specular_incidence_deg)
-            no_echo |= oblique & (u_spec < cfg.specular_prob)
+            if normal is not None:
+                nrm = normal.reshape(n, nray, 3)[rows, k]
+                cos_inc = np.abs(np.einsum("si,si->s", nrm, dirs[rows, k]))
+                incidence = np.where(no_echo, 0.0, np.arccos(np.minimum(cos_inc, 1.0)))
+                oblique = incidence > math.radians(cfg.specular_incidence_deg)
+                no_echo |= oblique & (u_spec < cfg.specular_prob)
             no_echo |= u_drop < cfg.dropout_prob
             noisy = np.maximum(
                 ranges + cfg.range_sigma_rel * np.where(no_echo, 0.0, ranges) * z, 0.0
             )
             ranges = np.where(no_echo, ranges, noisy)
-            no_echo |= ~(ranges < cfg.sonar_max_range)
-        ranges = np.where(no_echo, cfg.sonar_max_range, ranges)
+            no_echo |= ~(ranges < R)
+        ranges = np.where(no_echo, R, ranges)
         return SonarScan(
             ranges=ranges,
             poses=poses,
             aperture=cfg.sonar_aperture,
             min_range=cfg.sonar_min_range,
-            max_range=cfg.sonar_max_range,
+            max_range=R,
             no_echo=no_echo,
             time=self.time,
         )

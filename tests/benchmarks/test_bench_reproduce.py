@@ -9,9 +9,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.gl, needs_world]
 
 MAP_KEYS = {"brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied", "coverage"}
 PATH_KEYS = {"status", "reached", "collision", "length_m", "length_ratio"}
-FILES = ("ground_truth.png", "fig5_bayes_fused.png", "fig6_ds_m_o.png", "fig7_ds_m_e.png",
-         "fig8_ds_m_oe.png", "fig9_ds_pignistic.png", "maps_overview.png", "metrics.json",
-         "report.md", "maps.npz", "nav2/bayes_fused.pgm", "nav2/bayes_fused.yaml",
+FILES = ("ground_truth.png", "world_overview.png", "fig5_bayes_fused.png", "fig6_ds_m_o.png",
+         "fig7_ds_m_e.png", "fig8_ds_m_oe.png", "fig9_ds_pignistic.png", "maps_overview.png",
+         "metrics.json", "report.md", "maps.npz", "nav2/bayes_fused.pgm", "nav2/bayes_fused.yaml",
          "nav2/ds_fused.pgm", "nav2/ds_fused.yaml")
 
 
@@ -46,6 +46,11 @@ def test_metrics_schema_is_complete(fast_run):
         assert 0.0 <= entry["brier"] <= 1.0
         assert 0.0 <= entry["coverage"] <= 1.0
     assert set(m["paths"]) == {"bayes_fused", "ds_fused", "ds_m_o", "ds_m_e", "ds_m_oe"}
+    # The planning inflation is a named setting, recorded with the run.
+    from benchmarks.survey import PLAN_ROBOT_RADIUS, get_preset
+
+    assert m["run"]["plan_robot_radius"] == get_preset("fast").plan_robot_radius
+    assert m["run"]["plan_robot_radius"] == PLAN_ROBOT_RADIUS
     for key, entry in m["paths"].items():
         assert PATH_KEYS <= set(entry), key
         assert isinstance(entry["reached"], bool)
@@ -77,8 +82,8 @@ def test_ds_fused_map_beats_sonar_only_on_brier(fast_run):
 @pytest.mark.xfail(strict=True, reason=(
     "measured, not loosened: the paper's Bayes rule (eqs. 4-5, rule 1; T_o = 0.9) sets P = 1 "
     "wherever either grid passes T_o and stretches [1/2, T_o] towards 1, so the fused Bayes map "
-    "is over-confident: Brier 0.279 fused vs 0.243 sonar-only on the office, fast preset "
-    "(0.330 with T_o = 0.6)"))
+    "is over-confident: Brier 0.265 fused vs 0.253 sonar-only on the office, fast preset "
+    "(5 cm grid, seed 0; cross-entropy 2.6 vs 0.8 nats)"))
 def test_bayes_fused_map_beats_sonar_only_on_brier(fast_run):
     _, m = fast_run
     assert m["maps"]["bayes_fused"]["brier"] < m["maps"]["bayes_sonar"]["brier"]

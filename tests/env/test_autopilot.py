@@ -24,7 +24,8 @@ def _drive(env, policy, start, goal, seed):
 
 # The full pipeline: SIFT on (stereo every 5th step) for both methods. With
 # T_o = 0.6 in place of fusion.Mapper's default 0.9, the Bayes fused map
-# shuts the office's doorways (see docs/env.md, Known limits).
+# shuts the office's doorways (see docs/env.md, Known limits). Every fallback
+# of the policy is needed for these two runs (checked by disabling each).
 @pytest.mark.slow
 @pytest.mark.gl
 @pytest.mark.parametrize(("fusion_method", "use_sift"), [("bayes", True), ("ds", True)])
@@ -43,7 +44,7 @@ def test_autopilot_reaches_default_goal(fusion_method, use_sift, office_task):
     env.close()
     assert info["success"], f"stopped {info['distance']:.2f} m from the goal: {info}"
     assert not info["collision"]
-    assert policy.stats["plan"] + policy.stats["astar"] > 0
+    assert policy.stats["plan"] > 0  # the potential field planned at least once
     # the episode-end metrics of both methods come with the final step
     assert {"bayes_fused", "ds_fused"} <= set(info["metrics"])
 

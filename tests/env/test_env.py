@@ -63,18 +63,23 @@ def test_check_env_no_warnings(env_id, fusion_method, small_world):
 
 
 def _rollout(seed, steps=50, **kwargs):
+    """``steps`` env steps from ``reset(seed)``; a finished episode is reset (unseeded) and
+    the run goes on, so every step counts; the maps of each finished episode are kept."""
     env = make(**kwargs)
     rng = np.random.default_rng(1234)  # the same actions for every rollout
     obs, _ = env.reset(seed=seed)
-    observations, rewards = [obs], []
-    for _ in range(steps):
+    observations, rewards, maps = [obs], [], {}
+    for t in range(steps):
         obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2))
         observations.append(obs)
         rewards.append(reward)
         if terminated or truncated:
-            break
-    maps = env.unwrapped.mapper.maps()
+            maps.update({f"{t}/{k}": v for k, v in env.unwrapped.mapper.maps().items()})
+            obs, _ = env.reset()
+            observations.append(obs)
+    maps.update(env.unwrapped.mapper.maps())
     env.close()
+    assert len(rewards) == steps
     return observations, np.array(rewards), maps
 
 
@@ -97,10 +102,13 @@ def test_same_seed_same_everything_with_noise_and_sift():
 
 
 def test_different_seeds_differ():
-    obs_a, _rew_a, maps_a = _rollout(1, steps=5, use_sift=False)
-    obs_b, _rew_b, maps_b = _rollout(2, steps=5, use_sift=False)
+    obs_a, rew_a, maps_a = _rollout(1, steps=5, use_sift=False)
+    obs_b, rew_b, maps_b = _rollout(2, steps=5, use_sift=False)
     assert not np.array_equal(obs_a[0]["pose"], obs_b[0]["pose"])
+    assert not np.array_equal(obs_a[-1]["map"], obs_b[-1]["map"])
+    assert not np.array_equal(rew_a, rew_b)
     assert not np.array_equal(maps_a["bayes_fused"], maps_b["bayes_fused"])
+    assert not np.array_equal(maps_a["ds_fused"], maps_b["ds_fused"])
 
 
 def test_noise_is_seeded_by_reset_when_world_is_reused():
@@ -191,6 +199,23 @@ def test_map_crop_matches_independent_interpolation():
     np.testing.assert_allclose(obs["map"][inner], want[inner], atol=2e-3)
     # The robot's own cell is at the centre of the crop and has been seen free.
     assert obs["map"][16, 16] < 0.5
+    env.close()
+
+
+@pytest.mark.parametrize("fusion_method", ["bayes", "ds"])
+@pytest.mark.parametrize("use_sift", [False, pytest.param(True, marks=pytest.mark.gl)])
+def test_current_map_is_the_mappers_fused_map_and_windows_match(fusion_method, use_sift):
+    # The env fuses only the crop's window each step; it must be bit-identical
+    # to the Mapper's own fused map (BetP for DS), window or whole grid.
+    env = make(fusion=fusion_method, use_sift=use_sift, stereo_every=2)
+    env.reset(seed=3)
+    for _ in range(12):
+        env.step(np.array([0.4, 0.6]))
+    base = env.unwrapped
+    want = base.mapper.maps()[f"{fusion_method}_fused"]
+    assert_array_equal(base.current_map(), want)
+    rows, cols = slice(7, 41), slice(20, 77)
+    assert_array_equal(base._fused_window(rows, cols), want[rows, cols])
     env.close()
 
 

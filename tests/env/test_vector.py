@@ -64,6 +64,54 @@ def test_async_vector_env_fork_stereo_20_steps():
     assert "ASYNC-OK" in done.stdout
 
 
+FORK_AFTER_RENDER_SCRIPT = textwrap.dedent(
+    """
+    import sys
+    import gymnasium as gym
+    import numpy as np
+    import sim
+
+    small = sim.WorldConfig(camera_width=160, camera_height=120)
+    with sim.make_world("office", config=small) as world:
+        assert world.stereo().left.std() > 0   # the parent renders before forking
+    context = sys.argv[1] if len(sys.argv) > 1 else None
+
+    def stereo():
+        return gym.make("sonarsift/OfficeNav-v0", use_sift=True, world_config=small)
+
+    def sonar():
+        return gym.make("sonarsift/OfficeNav-v0", use_sift=False)
+
+    # Sonar only needs no GL: forking is fine.
+    envs = gym.vector.AsyncVectorEnv([sonar, sonar])
+    envs.reset(seed=[0, 1])
+    envs.step(np.zeros((2, 2), np.float32))
+    envs.close()
+    envs = gym.vector.AsyncVectorEnv([stereo, stereo], context=context)
+    try:
+        obs, _ = envs.reset(seed=[0, 1])
+        envs.step(np.zeros((2, 2), np.float32))
+        print("RENDERED")
+    except sim.GLUnavailableError as exc:
+        print("RAISED", exc)
+    envs.close()
+    """
+)
+
+
+@pytest.mark.gl
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is the default on Linux")
+def test_fork_after_parent_rendered_raises_instead_of_hanging():
+    # Forked from a process with an EGL display, a worker's first GL call would
+    # block forever; the env must say so (and name the fix) in reset().
+    done = subprocess.run([sys.executable, "-c", FORK_AFTER_RENDER_SCRIPT], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "RAISED" in done.stdout, done.stdout
+    assert "forked" in done.stdout
+    assert "context='forkserver'" in done.stdout
+
+
 def _make():
     return gym.make("sonarsift/OfficeNav-v0", use_sift=True, stereo_every=1, camera_obs=True,
                     world_config=sim.WorldConfig(camera_width=160, camera_height=120))

@@ -97,6 +97,17 @@ def test_ds_total_conflict_skips_and_records():
     assert g.conflict[0, 0] == 1.0
     assert np.isfinite(g.masses).all()
     assert g.observed[0, 0]
+    # Near-total conflict, normaliser 1 - K ~ 1.2e-7 < K_FLOOR: skipped as well.
+    g.masses[0, 1] = (1.0, 0.0, 0.0)
+    g.update_cells(ev([1], [0.0], [1.0 - 1e-7]))
+    np.testing.assert_array_equal(g.masses[0, 1], [1.0, 0.0, 0.0])
+    assert g.conflict[0, 1] == pytest.approx(1.0, abs=1e-6)
+    # Strong but not total conflict is Dempster's rule as usual (hand-computed):
+    # G = (0.9, 0, 0.1), S = (0, 0.9, 0.1): K = 0.81, m = (0.09, 0.09, 0.01)/0.19.
+    g.masses[0, 2] = (0.9, 0.0, 0.1)
+    g.update_cells(ev([2], [0.0], [0.9]))
+    np.testing.assert_allclose(g.masses[0, 2], np.array([0.09, 0.09, 0.01]) / 0.19, atol=1e-6)
+    assert g.conflict[0, 2] == pytest.approx(0.81, abs=1e-6)
 
 
 @settings(max_examples=60, deadline=None)

@@ -68,7 +68,8 @@ def mapper():
 
 def test_wall_occupied_front_free_both_methods(mapper):
     maps = mapper.maps()
-    for key in ("bayes_sonar", "ds_sonar"):
+    # Without SIFT evidence the fused maps must show the same wall.
+    for key in ("bayes_sonar", "ds_sonar", "bayes_fused", "ds_fused"):
         g = maps[key]
         wall = region(g, WALL_X - 0.05, WALL_X + 0.05, -1.0, 1.0)
         front = region(g, 0.6, 2.5, -1.0, 1.0)
@@ -135,6 +136,23 @@ def test_add_landmarks_feeds_both_sift_grids():
     # Fused DS with an empty sonar grid is the SIFT grid.
     fm, _ = m.ds_fused()
     np.testing.assert_allclose(fm, ds_combine(m.ds_sift.masses, m.ds_sonar.masses)[0])
+
+
+def test_fused_maps_at_total_conflict_are_finite():
+    """Saturated, opposite sensor grids: rule 1 for Bayes, Yager's rule for DS, no NaN."""
+    m = Mapper(SPEC, sonar_model=MODEL)
+    m.bayes_sonar.log_odds[5, 5] = m.bayes_sonar.lo_max  # P = 0.97 > t_o
+    m.bayes_sift.log_odds[5, 5] = m.bayes_sift.lo_min  # P = 0.12
+    m.ds_sonar.masses[5, 5] = (1.0, 0.0, 0.0)
+    m.ds_sift.masses[5, 5] = (0.0, 1.0, 0.0)  # K = 1 exactly
+    maps = m.maps()
+    for v in maps.values():
+        assert np.isfinite(v).all()
+    assert maps["bayes_fused"][5, 5] == 1.0  # rule 1
+    assert maps["ds_conflict"][5, 5] == 1.0
+    assert maps["ds_m_oe"][5, 5] == pytest.approx(1.0)  # conflict moved to ignorance
+    assert maps["ds_fused"][5, 5] == pytest.approx(0.5)
+    assert maps["ds_fused"][6, 6] == 0.5  # untouched cells stay vacuous
 
 
 def test_mapper_bad_input():

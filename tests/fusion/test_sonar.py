@@ -1,6 +1,12 @@
 """Sonar inverse model (MODEL.md eqs. (1)-(3) corrected): geometry, check values, edge cases."""
 
 import math
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,6 +82,18 @@ def test_invalid_and_degenerate_readings():
     ev = sonar_evidence(MODEL, POSE, 0.15, False, SPEC)
     assert ev.phi_o.max() > 0
     assert ev.phi_e.max() == 0
+    # r - eps == mu exactly (F_s's denominator is 0): the same, and no NaN.
+    assert 0.2 - MODEL.epsilon == MODEL.min_range
+    ev = sonar_evidence(MODEL, POSE, 0.2, False, SPEC)
+    assert np.all(np.isfinite(ev.phi_o))
+    assert np.all(np.isfinite(ev.phi_e))
+    assert ev.phi_o.max() > 0
+    assert ev.phi_e.max() == 0
+    g = BayesGrid(SPEC)
+    g.update_scan(SonarScan([0.2], [POSE], MODEL.aperture, 0.1, 5.0, no_echo=[False]), MODEL)
+    assert np.all(np.isfinite(g.log_odds))
+    assert g.log_odds.min() == 0  # no free (negative) update anywhere
+    assert g.log_odds.max() > 0
     # mu = 0: the transducer's own cell centre (delta = 0) is untouched.
     m0 = SonarModel(min_range=0.0)
     po, pe = sonar_evidence(m0, POSE, 1.0, False, SPEC).dense(SPEC)
@@ -159,6 +177,77 @@ def test_pose_off_grid_is_clipped_not_wrapped():
     assert ev.touched.sum() == 0
     # Far away: empty window, no overflow.
     assert sonar_evidence(MODEL, (1e12, -1e12, 1.0), 3.0, False, sub).phi_o.size == 0
+
+
+def test_scan_off_grid_poses_are_clipped_not_wrapped():
+    """The fused scan kernel on a sub-grid equals the crop of the same scan on a larger grid."""
+    big = GridSpec(origin=(-4.0, -4.0), resolution=RES, shape=(160, 160))
+    sub = GridSpec(origin=(-2.0, -3.0), resolution=RES, shape=(60, 100))  # rows 20:80, cols 40:140
+    # Left of, below, right of `sub`, and far away; all facing into or past it.
+    poses = [(-2.6, -1.1, 0.2), (0.5, -3.4, 1.4), (3.3, -2.0, 2.9), (1e9, 1e9, 0.0),
+             (-2.6, -1.1, math.pi)]
+    scan = SonarScan([3.0, 2.0, 1.8, 1.0, 2.0], poses, MODEL.aperture, 0.1, 5.0,
+                     no_echo=[False, False, True, False, False])
+    grids = {}
+    for name, spec in (("big", big), ("sub", sub)):
+        b, d = BayesGrid(spec), DSGrid(spec)
+        b.update_scan(scan, MODEL)
+        d.update_scan(scan, MODEL)
+        grids[name] = b, d
+    (bb, db), (bs, ds) = grids["big"], grids["sub"]
+    crop = (slice(20, 80), slice(40, 140))
+    assert bs.observed.sum() > 100
+    np.testing.assert_array_equal(bs.observed, bb.observed[crop])
+    np.testing.assert_allclose(bs.log_odds, bb.log_odds[crop], atol=1e-5)
+    np.testing.assert_allclose(ds.masses, db.masses[crop], atol=1e-5)
+    np.testing.assert_allclose(ds.conflict, db.conflict[crop], atol=1e-5)
+
+
+def test_read_only_install_and_lazy_compile(tmp_path):
+    """A copy of fusion where numba can write no cache anywhere still works, warning once.
+
+    Every cache location is made impossible to create (a regular file stands
+    where numba wants a directory), which works even for root, where
+    permission bits would not. The import itself must compile nothing.
+    """
+    import fusion
+
+    pkg = tmp_path / "site"
+    shutil.copytree(Path(fusion.__file__).parent, pkg / "fusion",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (pkg / "fusion" / "__pycache__").write_text("not a directory")
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    env = dict(os.environ, PYTHONPATH=str(pkg), PYTHONDONTWRITEBYTECODE="1",
+               NUMBA_CACHE_DIR=str(blocker / "numba"), HOME=str(blocker / "home"),
+               XDG_CACHE_HOME=str(blocker / "xdg"))
+    code = textwrap.dedent(f"""
+        import warnings
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            import fusion
+            import fusion.combine, fusion.sonar
+        assert fusion.__file__.startswith({str(pkg)!r}), fusion.__file__
+        kernels = [v for m in (fusion.sonar, fusion.combine) for v in vars(m).values()
+                   if hasattr(v, "signatures") and hasattr(v, "py_func")]
+        assert len(kernels) >= 10, kernels
+        assert not any(k.signatures for k in kernels), "compiled at import"
+        assert not any(k._cache.cache_path for k in kernels), "a cache was found"
+        msgs = [str(x.message) for x in w if "cannot cache" in str(x.message)]
+        assert len(msgs) == 1, msgs  # once per process, not once per kernel
+        assert "NUMBA_CACHE_DIR" in msgs[0]
+        import numpy as np
+        spec = fusion.GridSpec((-1.0, -1.0), 0.05, (40, 40))
+        scan = fusion.SonarScan([1.0], [(0.0, 0.0, 0.0)], 0.4, 0.1, 5.0)
+        b = fusion.BayesGrid(spec)
+        b.update_scan(scan)
+        assert b.prob().max() > 0.5 > b.prob().min()
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip().endswith("ok")
 
 
 @settings(max_examples=40, deadline=None)

@@ -97,3 +97,14 @@ def test_reset_and_bad_inputs():
         FollowerConfig(max_v=0.0)
     with pytest.raises(ValueError, match="lookahead"):
         FollowerConfig(lookahead=-1.0)
+
+
+def test_sub_nanometre_segment():
+    # Found by hypothesis: a segment of 4e-219 m made L² underflow to 0 (NaN).
+    path = np.array([[0.0, 0.0], [3.6e-219, 1.0], [7.3e-219, 1.0]])
+    fol = PathFollower(path)
+    v, w = fol.command((0.0, 0.0, 0.0))
+    assert math.isfinite(v)
+    assert math.isfinite(w)
+    simulate(fol, (0.0, 0.0, 0.0))
+    assert fol.reached

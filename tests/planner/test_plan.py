@@ -1,3 +1,4 @@
+import math
 import time
 
 import numpy as np
@@ -13,6 +14,7 @@ from planner import (
     path_length,
     path_metrics,
     plan,
+    shortcut,
 )
 
 R = 0.25
@@ -188,3 +190,113 @@ def test_bad_inputs_raise(room):
     f = PotentialField(m, spec, FieldConfig(robot_radius=0.1))
     with pytest.raises(ValueError, match="FieldConfig"):
         plan(m, spec, (2.0, 2.0), (3.0, 3.0), field=f)
+
+
+def test_oscillation_status():
+    # Steps of 0.45 m are longer than the trap's basin: the descent hops to
+    # and fro across its minimum instead of settling in one cell.
+    spec = GridSpec((0.0, 0.0), 0.1, (100, 100))
+    res = plan(u_trap(spec), spec, (4.5, 5.0), (8.5, 5.0), PlannerConfig(escape=False, step=0.45))
+    assert res.status is PlanStatus.OSCILLATION
+    last = res.path[-PlannerConfig().oscillation_window - 1 :]
+    d = np.diff(last, axis=0)
+    assert np.all(np.sum(d[1:] * d[:-1], axis=1) < 0)  # every step reverses the last
+    assert np.ptp(last, axis=0).max() <= 0.45 + 1e-9
+    assert 3.0 < last[:, 0].min()
+    assert last[:, 0].max() < 5.9
+
+
+def test_stalled_progress_is_a_local_minimum(room):
+    # Steps of a fifth of a cell along x: the cell's U cannot drop for up to
+    # four steps, so stall_steps=3 declares a stall (in the second cell: the
+    # first sets the best U), 8 does not.
+    m, spec = room
+    s, g = (2.05, 5.05), (8.05, 5.05)
+    stalled = plan(m, spec, s, g, PlannerConfig(step=0.02, stall_steps=3, escape=False))
+    assert stalled.status is PlanStatus.LOCAL_MINIMUM
+    assert stalled.path[:, 0].max() < 2.2
+    assert plan(m, spec, s, g, PlannerConfig(step=0.02, stall_steps=8, escape=False)).reached
+
+
+def test_failed_random_walks_are_discarded():
+    # No walk of <= 320 moves leaves the 3 m deep trap (seed 0): RPP's
+    # backtracking cuts each one, so the path is the plain descent's.
+    spec = GridSpec((0.0, 0.0), 0.1, (100, 100))
+    m = u_trap(spec)
+    plain = plan(m, spec, (4.5, 5.0), (8.5, 5.0), PlannerConfig(escape=False))
+    walks = plan(m, spec, (4.5, 5.0), (8.5, 5.0), PlannerConfig(navigation_fallback=False))
+    assert walks.escapes == PlannerConfig().max_random_escapes
+    assert walks.status is plain.status
+    np.testing.assert_array_equal(walks.path, plain.path)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_walk_escapes_a_shallow_cup(room, seed):
+    # A 0.8 m wide, 0.3 m deep cup facing the start: plain descent stalls in
+    # it, the random walks alone (no wavefront fallback) get out.
+    m, spec = room
+    box(m, spec, 5.0, 4.6, 5.1, 5.4)
+    box(m, spec, 4.7, 4.5, 5.1, 4.6)
+    box(m, spec, 4.7, 5.4, 5.1, 5.5)
+    s, g = (2.0, 5.0), (8.0, 5.0)
+    assert plan(m, spec, s, g, PlannerConfig(escape=False)).status is PlanStatus.LOCAL_MINIMUM
+    res = plan(m, spec, s, g, PlannerConfig(seed=seed, navigation_fallback=False))
+    assert res.reached
+    assert 1 <= res.escapes <= PlannerConfig().max_random_escapes
+    assert_clear(res.path, m > 0.5, spec)
+
+
+def test_smooth_cuts_escape_loops():
+    spec = GridSpec((0.0, 0.0), 0.1, (100, 100))
+    m = u_trap(spec)
+    occ = m > 0.5
+    start, goal = (4.5, 5.0), (8.5, 5.0)
+    raw = plan(m, spec, start, goal)
+    smooth = plan(m, spec, start, goal, PlannerConfig(smooth=True))
+    assert raw.reached
+    assert smooth.reached
+    assert smooth.escapes == raw.escapes
+    np.testing.assert_array_equal(smooth.path[[0, -1]], raw.path[[0, -1]])
+    assert_clear(smooth.path, occ, spec)
+    # Into the trap and out again, then round an arm: the loop is gone, what
+    # is left is no longer than the (8-connected) A* path on the truth and
+    # turns through about half a turn (two corners), not a zig-zag.
+    pm_raw = path_metrics(raw.path, occ, spec)
+    pm = path_metrics(smooth.path, occ, spec)
+    assert pm["length_m"] < pm_raw["length_m"]
+    assert pm["length_ratio"] <= 1.0
+    assert pm["turning_rad"] <= math.pi + 0.1 < pm_raw["turning_rad"]
+    # Every vertex is one of the raw path's.
+    d = np.hypot(*(smooth.path[:, None, :] - raw.path[None, :, :]).transpose(2, 0, 1))
+    assert d.min(axis=1).max() == 0.0
+
+
+def test_smooth_paths_stay_clear(room):
+    m, spec = room
+    rng = np.random.default_rng(11)
+    for _ in range(14):
+        x, y = rng.uniform(1.0, 9.0, 2)
+        box(m, spec, x, y, x + 0.4, y + 0.4)
+    occ = m > 0.5
+    f = PotentialField(m, spec)
+    for _ in range(5):
+        while True:
+            s, g = rng.uniform(0.5, 9.5, (2, 2))
+            if f.rho_at(*s) > 0.05 and f.rho_at(*g) > 0.05:
+                break
+        raw = plan(m, spec, s, g, field=f)
+        res = plan(m, spec, s, g, PlannerConfig(smooth=True), field=f)
+        assert res.status is raw.status
+        assert_clear(res.path, occ, spec)
+        assert path_length(res.path) <= path_length(raw.path) + 1e-9
+
+
+def test_shortcut_bad_inputs(room):
+    m, spec = room
+    f = PotentialField(m, spec)
+    with pytest.raises(ValueError, match="path"):
+        shortcut(np.zeros((3, 3)), f)
+    with pytest.raises(ValueError, match="PotentialField"):
+        shortcut(np.zeros((3, 2)), m)
+    with pytest.raises(ValueError, match="smooth"):
+        PlannerConfig(smooth="yes")

@@ -172,20 +172,22 @@ def open_world(tmp_path_factory):
 # The velocity servos settle in well under 0.3 s (torque limit 3 N·m per wheel gives
 # ~5 m/s² of acceleration on 11 kg); after that the ellipsoid tyres roll without slip,
 # so increments measured from t = 0.5 s match the command to ~1 % (the wheel joints'
-# damping costs 0.4 % of speed at 0.5 m/s).
-@pytest.mark.parametrize("v", [0.5, -0.3])
-def test_forward_command_moves_v_times_t(open_world, v):
+# damping costs 0.4 % of speed at 0.5 m/s). The heading must not matter: with pyramidal
+# friction cones (edges along the world axes) a straight run at 0.75 m/s and heading 1.0
+# curved by 0.04 rad; 0.01 rad over 2 s is a 1 cm sideways drift at the end.
+@pytest.mark.parametrize(("v", "heading"), [(0.5, 0.4), (-0.3, 0.4), (0.75, 1.0), (0.75, 2.0)])
+def test_forward_command_moves_v_times_t(open_world, v, heading):
     w = open_world
-    w.reset((0.0, 0.0, 0.4))
+    w.reset((0.0, 0.0, heading))
     w.step(v, 0.0, 0.5)
     p0 = w.pose()
     w.step(v, 0.0, 2.0)
     p1 = w.pose()
-    along = (p1[:2] - p0[:2]) @ [math.cos(0.4), math.sin(0.4)]
-    across = (p1[:2] - p0[:2]) @ [-math.sin(0.4), math.cos(0.4)]
+    along = (p1[:2] - p0[:2]) @ [math.cos(heading), math.sin(heading)]
+    across = (p1[:2] - p0[:2]) @ [-math.sin(heading), math.cos(heading)]
     assert along == pytest.approx(v * 2.0, rel=0.02)
     assert abs(across) < 0.01
-    assert abs(p1[2] - 0.4) < 0.01
+    assert abs(p1[2] - heading) < 0.01
     assert w.time == pytest.approx(2.5)
 
 
@@ -270,6 +272,39 @@ def test_sonar_matches_analytic_wall_distance(tmp_path, heading, wall_x):
             assert r - 1e-3 <= scan.ranges[i] <= r / math.cos(spacing / 2) + 1e-3
             assert abs(scan.ranges[i] - r) < 0.05
     assert seen >= 3
+
+
+def _sonar_by_single_rays(world) -> np.ndarray:
+    """First echo of every fan from one ``mj_ray`` per ray with no cutoff: the reference."""
+    m, d, cfg = world.model, world.data, world.config
+    mujoco.mj_kinematics(m, d)
+    out = np.full(16, cfg.sonar_max_range)
+    gid = np.zeros(1, np.int32)
+    for i, name in enumerate(sim.world.SONAR_NAMES):
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "pioneer/" + name)
+        p, rot = d.site_xpos[site], d.site_xmat[site].reshape(3, 3)
+        for local in world._ray_local:
+            r = mujoco.mj_ray(m, d, p, rot @ local, world._ray_groups, 1, world._base, gid)
+            if gid[0] >= 0 and m.geom(gid[0]).name != "floor" and r < out[i]:
+                out[i] = r
+    return out
+
+
+def test_sonar_cutoff_shortcut_changes_no_reading():
+    # sonar() first casts each fan only a little past its previous echo; over a drive with
+    # turns, jumps (reset) and walls near and far, every reading must equal the plain cast.
+    with make_world("office", seed=0) as w:
+        rng = np.random.default_rng(4)
+        route = w.survey_route()
+        picks = zip((0, len(route) // 3, -1), (1.57, 0.0, -2.0), strict=True)
+        starts = [(*route[j], h) for j, h in picks]
+        for k in range(90):
+            if k % 30 == 0:
+                w.reset(starts[k // 30])
+            w.step(*(rng.uniform(-1, 1, 2) * (0.75, 1.5)), 0.1)
+            scan = w.sonar()
+            np.testing.assert_allclose(scan.ranges, _sonar_by_single_rays(w), rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(scan.no_echo, scan.ranges == w.config.sonar_max_range)
 
 
 def test_wall_beyond_max_range_gives_no_echo(tmp_path):

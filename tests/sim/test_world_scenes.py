@@ -5,8 +5,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from sim import make_world
+
+#: Radius of the disk the robot (about 0.45 m across) sweeps when it turns in place, metres.
+ROBOT_RADIUS = 0.25
 
 OBJ = mujoco.mjtObj
 NAMED = [
@@ -57,19 +61,30 @@ def test_office_compiles_drives_and_is_named():
         drive_randomly(w, 1000, seed=0)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_random_layouts_drive(seed):
-    with make_world("random", seed=seed) as w:
-        assert w.scene_name == f"random:{seed}"
-        assert_all_named(w.model)
-        drive_randomly(w, 1000, seed=seed)
+def assert_free_space_connected(world) -> None:
+    """Flood-fill World.ground_truth's free space, grown by the robot: one region, start in it."""
+    occ, spec = world.ground_truth(0.05)
+    r = round(ROBOT_RADIUS / spec.resolution)
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    blocked = ndimage.binary_dilation(occ, structure=xx**2 + yy**2 <= r * r)
+    labels, n = ndimage.label(~blocked)  # 4-connected flood fill
+    sizes = np.bincount(labels.ravel())[1:].tolist()
+    assert n == 1, f"{world.scene_name}: free space for the robot has {n} regions, sizes {sizes}"
+    x, y, _ = world.start
+    assert labels[spec.world_to_cell(x, y)] == 1, f"{world.scene_name}: start cell is blocked"
 
 
-@pytest.mark.slow
-def test_twenty_random_layouts_drive():
+def test_office_free_space_is_connected():
+    with make_world("office") as w:
+        assert_free_space_connected(w)
+
+
+def test_twenty_random_layouts_drive_and_are_connected():
     for seed in range(20):
-        with make_world("random", seed=100 + seed) as w:
+        with make_world("random", seed=seed) as w:
+            assert w.scene_name == f"random:{seed}"
             assert_all_named(w.model)
+            assert_free_space_connected(w)
             drive_randomly(w, 1000, seed=seed)
 
 
@@ -77,3 +92,16 @@ def test_random_layout_is_reproducible():
     with make_world("random", seed=5) as a, make_world("random", seed=5) as b:
         np.testing.assert_array_equal(a.ground_truth()[0], b.ground_truth()[0])
         np.testing.assert_array_equal(a.pose(), b.pose())
+
+
+def test_flood_fill_sees_a_wall_that_splits_the_floor(tmp_path):
+    # Control for the check above: a wall across the whole floor leaves two regions.
+    path = tmp_path / "split.xml"
+    path.write_text(
+        '<mujoco><worldbody><light name="l" pos="0 0 5" dir="0 0 -1" directional="true"/>'
+        '<geom name="floor" type="plane" size="3 2 0.05" pos="3 2 0"/>'
+        '<geom name="wall" type="box" pos="3 2 0.5" size="0.05 2 0.5"/></worldbody></mujoco>'
+    )
+    with make_world(path, start=(1.0, 2.0, 0.0)) as w:
+        with pytest.raises(AssertionError, match="2 regions"):
+            assert_free_space_connected(w)

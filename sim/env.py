@@ -158,7 +158,10 @@ class OfficeNavEnv(gym.Env):
     on); map quality of both against the ground truth is reported in ``info``.
     ``sim.PotentialFieldPolicy`` is an autopilot (potential-field planning on
     the current map + a path follower): running it is the paper's pipeline
-    end to end.
+    end to end. An env that renders (SIFT, camera images, ``render()``)
+    in a process forked after its parent opened a GL context raises
+    :class:`sim.GLUnavailableError` from ``reset`` instead of hanging; use
+    ``AsyncVectorEnv(..., context="forkserver")`` there (``docs/env.md``).
 
     ## Action Space
 

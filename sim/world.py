@@ -379,13 +379,34 @@ def _prism_polytope(radius: float, half_len: float, sides: int) -> tuple[np.ndar
     return verts, edges
 
 
-def _inside_polygon(poly: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    inside = np.ones(x.shape, bool)
+#: Overlaps thinner than this (metres) do not count: a face lying exactly on a
+#: cell boundary does not mark the neighbouring cell.
+_TOUCH = 1e-9
+
+
+def _overlaps_polygon(poly: np.ndarray, x: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
+    """Cells (centres x, y, half-size h) that overlap a convex CCW polygon: exact SAT test.
+
+    Separating-axis theorem for two convex sets: the cell's two axes, then each
+    polygon edge's normal (the cell is cut off by an edge when even its corner
+    furthest inside lies outside).
+    """
+    out = (x - h < poly[:, 0].max() - _TOUCH) & (x + h > poly[:, 0].min() + _TOUCH)
+    out &= (y - h < poly[:, 1].max() - _TOUCH) & (y + h > poly[:, 1].min() + _TOUCH)
     for i in range(len(poly)):
         ax, ay = poly[i]
         bx, by = poly[(i + 1) % len(poly)]
-        inside &= (bx - ax) * (y - ay) - (by - ay) * (x - ax) >= -1e-12
-    return inside
+        ex, ey = bx - ax, by - ay
+        reach = h * (abs(ex) + abs(ey))
+        out &= ex * (y - ay) - ey * (x - ax) + reach > _TOUCH * math.hypot(ex, ey)
+    return out
+
+
+def _overlaps_disc(cx: float, cy: float, r2: float, x: np.ndarray, y: np.ndarray, h: float):
+    """Cells (centres x, y, half-size h) that overlap the disc of squared radius r2."""
+    dx = np.maximum(np.abs(x - cx) - h, 0.0)
+    dy = np.maximum(np.abs(y - cy) - h, 0.0)
+    return dx * dx + dy * dy < r2 - _TOUCH
 
 
 def _rasterize_geom(
@@ -397,34 +418,38 @@ def _rasterize_geom(
     hi: float,
     X: np.ndarray,
     Y: np.ndarray,
+    half_cell: float,
 ) -> np.ndarray | None:
-    """Cells of the grid (centres X, Y) whose centre lies in the geom's footprint in the band.
+    """Cells (centres X, Y, half-size half_cell) overlapping the geom's footprint in the band.
 
-    The footprint is the xy projection of geom ∩ {lo <= z <= hi}. Exact for
-    boxes (any rotation), vertical cylinders, spheres, ellipsoids and vertical
-    capsules; tilted cylinders use a circumscribed 48-gon prism and tilted
-    capsules 65 spheres along the axis. None if the geom misses the band.
+    The footprint is the xy projection of geom ∩ {lo <= z <= hi}; a cell is
+    marked when it shares a positive area with it (an occupancy cell holds an
+    obstacle if any part of it does, so a 3 cm desk panel is never lost between
+    cell centres). Exact for boxes (any rotation), vertical cylinders, spheres
+    and vertical capsules; tilted cylinders use a circumscribed 48-gon prism and
+    tilted capsules 65 spheres along the axis. Ellipsoids alone still use the
+    cell-centre rule (no closed-form overlap test). None if the geom misses the band.
     """
     G = mujoco.mjtGeom
     if gtype == G.mjGEOM_BOX:
         v, e = _box_polytope(size[:3])
         poly = _slab_polygon(v @ rot.T + pos, e, lo, hi)
-        return None if poly is None else _inside_polygon(poly, X, Y)
+        return None if poly is None else _overlaps_polygon(poly, X, Y, half_cell)
     if gtype == G.mjGEOM_CYLINDER:
         r, h = size[0], size[1]
         axis = rot[:, 2]
         if abs(axis[2]) > 1 - 1e-9:
             if pos[2] + h < lo or pos[2] - h > hi:
                 return None
-            return (X - pos[0]) ** 2 + (Y - pos[1]) ** 2 <= r * r
+            return _overlaps_disc(pos[0], pos[1], r * r, X, Y, half_cell)
         v, e = _prism_polytope(r, h, _CYLINDER_SIDES)
         poly = _slab_polygon(v @ rot.T + pos, e, lo, hi)
-        return None if poly is None else _inside_polygon(poly, X, Y)
+        return None if poly is None else _overlaps_polygon(poly, X, Y, half_cell)
     if gtype == G.mjGEOM_SPHERE:
         dz = max(lo - pos[2], 0.0, pos[2] - hi)
         if dz > size[0]:
             return None
-        return (X - pos[0]) ** 2 + (Y - pos[1]) ** 2 <= size[0] ** 2 - dz**2
+        return _overlaps_disc(pos[0], pos[1], size[0] ** 2 - dz**2, X, Y, half_cell)
     if gtype == G.mjGEOM_ELLIPSOID:
         # (p-c)^T A (p-c) <= 1, minimized over z in the band in closed form.
         A = rot @ np.diag(1.0 / size[:3] ** 2) @ rot.T
@@ -460,7 +485,7 @@ def _rasterize_geom(
         out = np.zeros(X.shape, bool)
         for cx, cy, dz in centres:
             if dz <= r:
-                out |= (X - cx) ** 2 + (Y - cy) ** 2 <= r * r - dz * dz
+                out |= _overlaps_disc(cx, cy, r * r - dz * dz, X, Y, half_cell)
         return out if out.any() else None
     return None
 
@@ -934,8 +959,8 @@ class World:
     def ground_truth(self, resolution: float = 0.05) -> tuple[np.ndarray, GridSpec]:
         """Occupancy grid of the static obstacles in the sonar's height band.
 
-        A cell is occupied when its **centre** lies in the footprint of a static
-        geom (not the floor, not the robot) cut to the band
+        A cell is occupied when it overlaps (shares a positive area with) the
+        footprint of a static geom (not the floor, not the robot) cut to the band
         ``sonar_height ± truth_band``: the xy projection of geom ∩ band, exact for
         boxes and for upright cylinders and capsules, spheres and ellipsoids (see
         ``_rasterize_geom``). Mesh and height-field geoms are skipped with a warning.
@@ -986,7 +1011,7 @@ class World:
                 continue
             rows, cols = np.mgrid[r0:r1, c0:c1]
             X, Y = spec.cell_to_world(rows, cols)
-            mask = _rasterize_geom(gtype, m.geom_size[g], pos, rot, lo, hi, X, Y)
+            mask = _rasterize_geom(gtype, m.geom_size[g], pos, rot, lo, hi, X, Y, res / 2)
             if mask is not None:
                 occ[r0:r1, c0:c1] |= mask
         self._truth_cache[res] = (occ, spec)

@@ -406,30 +406,83 @@ GT_BODY = """
 """
 
 
+def _rect_sd(X, Y, cx, cy, hx, hy, yaw=0.0):
+    """Signed distance to a rotated rectangle (<= 0 inside)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    u = np.abs((X - cx) * c + (Y - cy) * s) - hx
+    v = np.abs(-(X - cx) * s + (Y - cy) * c) - hy
+    out = np.hypot(np.maximum(u, 0), np.maximum(v, 0))
+    return out + np.minimum(np.maximum(u, v), 0)
+
+
+def _disc_sd(X, Y, cx, cy, r):
+    return np.hypot(X - cx, Y - cy) - r
+
+
+def _overlap_sandwich(occ, spec, sd, n=12):
+    """Check occ against brute-force supersampling of a footprint given by its signed distance.
+
+    n × n samples per cell: a cell with a sample inside must be marked; a marked
+    cell must have a sample within one sample diagonal of the footprint (an exact
+    overlap thinner than the sample spacing can hide between samples).
+    """
+    res = spec.resolution
+    X, Y = spec.cell_centres()
+    offs = (np.arange(n) + 0.5) / n * res - res / 2
+    inside = np.zeros(spec.shape, bool)
+    near = np.zeros(spec.shape, bool)
+    for ox in offs:
+        for oy in offs:
+            d = sd(X + ox, Y + oy)
+            inside |= d <= 0
+            near |= d <= res / n * math.sqrt(2)
+    assert not np.any(inside & ~occ), "a cell holding part of an obstacle is free"
+    assert not np.any(occ & ~near), "a cell marked occupied holds no obstacle"
+
+
 def test_ground_truth_matches_known_geometry(tmp_path):
     path = write(tmp_path, GT_BODY, floor=(3, 3, 3, 3), extra='<compiler angle="degree"/>')
     with make_world(path, start=(2.5, 3.5, 0)) as w:
         occ, spec = w.ground_truth(0.05)
     assert spec.origin == (0.0, 0.0)
     assert spec.shape == (120, 120)
-    X, Y = spec.cell_centres()
-    a = math.radians(30)
-    u = (X - 3.3) * math.cos(a) + (Y - 2.2) * math.sin(a)
-    v = -(X - 3.3) * math.sin(a) + (Y - 2.2) * math.cos(a)
+
     # Band z in [0.1, 0.3]: the sphere (centre 0.35, r 0.2) is cut at z = 0.3: radius
     # sqrt(0.2² − 0.05²); the 90°-tilted box stands 0.3 tall and 0.06 thick in y.
-    truth = (
-        ((Y < 0.2) & (X < 6.0))
-        | (X < 0.2)
-        | ((np.abs(u) <= 0.6) & (np.abs(v) <= 0.3))
-        | ((X - 4.5) ** 2 + (Y - 4.5) ** 2 <= 0.23**2)
-        | ((X - 1.5) ** 2 + (Y - 4.6) ** 2 <= 0.2**2 - 0.05**2)
-        | ((np.abs(X - 2.0) <= 0.3) & (np.abs(Y - 1.0) <= 0.06))
-    )
-    np.testing.assert_array_equal(occ, truth)
+    def sd(X, Y):
+        return np.minimum.reduce([
+            _rect_sd(X, Y, 3.0, 0.1, 3.0, 0.1),
+            _rect_sd(X, Y, 0.1, 3.0, 0.1, 3.0),
+            _rect_sd(X, Y, 3.3, 2.2, 0.6, 0.3, math.radians(30)),
+            _disc_sd(X, Y, 4.5, 4.5, 0.23),
+            _disc_sd(X, Y, 1.5, 4.6, math.sqrt(0.2**2 - 0.05**2)),
+            _rect_sd(X, Y, 2.0, 1.0, 0.3, 0.06),
+        ])
+
+    _overlap_sandwich(occ, spec, sd)
+    # Walls aligned with cell edges occupy exactly their cells, no neighbour.
+    assert occ[:4, :120].all()
+    assert not occ[4, 10:20].any()
+    assert occ[10:20, :4].all()
+    assert not occ[30:40, 4].any()
     # The table top (z 0.71-0.75) and the mat (z 0-0.04) miss the band.
     assert not occ[spec.world_to_cell(4.6, 1.2)]
     assert not occ[spec.world_to_cell(1.2, 1.2)]
+
+
+def test_ground_truth_keeps_panels_thinner_than_a_cell(tmp_path):
+    """A 3 cm desk panel between cell centres still occupies the cells it passes through."""
+    body = '<geom name="panel" type="box" pos="2.0 3.0 0.3" size="0.015 0.5 0.3"/>'
+    path = write(tmp_path, body, floor=(3, 3, 3, 3))
+    with make_world(path, start=(1.0, 1.0, 0)) as w:
+        occ, spec = w.ground_truth(0.1)
+    # x in [1.985, 2.015] lies in column 19 ([1.9, 2.0)) and 20 ([2.0, 2.1)).
+    rows = slice(26, 34)  # y in [2.6, 3.4), inside the panel's [2.5, 3.5]
+    assert occ[rows, 19].all()
+    assert occ[rows, 20].all()
+    assert not occ[:, :19].any()
+    assert not occ[:, 21:].any()
+    _overlap_sandwich(occ, spec, lambda X, Y: _rect_sd(X, Y, 2.0, 3.0, 0.015, 0.5))
 
 
 def test_ground_truth_of_tilted_capsule_and_ellipsoid(tmp_path):
@@ -441,15 +494,22 @@ def test_ground_truth_of_tilted_capsule_and_ellipsoid(tmp_path):
     with make_world(path, start=(1.0, 4.0, 0)) as w:
         occ, spec = w.ground_truth(0.05)
     X, Y = spec.cell_centres()
-    # Capsule axis at z = 0.2 inside the band: footprint is the 2-D stadium.
-    t = np.clip(X, 1.0, 3.0)
-    cap = (X - t) ** 2 + (Y - 1.0) ** 2 <= 0.1**2
-    # Ellipsoid centre in the band: footprint is its equatorial ellipse.
+    # Ellipsoid centre in the band: footprint is its equatorial ellipse (cell-centre rule).
     a = math.radians(45)
     u = (X - 4) * math.cos(a) + (Y - 4) * math.sin(a)
     v = -(X - 4) * math.sin(a) + (Y - 4) * math.cos(a)
     egg = (u / 0.5) ** 2 + (v / 0.2) ** 2 <= 1
-    np.testing.assert_array_equal(occ, cap | egg)
+    far = np.hypot(X - 4, Y - 4) > 0.8
+    np.testing.assert_array_equal(occ[~far & (X > 3)], egg[~far & (X > 3)])
+
+    # Capsule axis at z = 0.2 inside the band: footprint is the 2-D stadium
+    # (sampled along the axis: 65 spheres, so allow their scalloping, < 1 mm here).
+    def cap_sd(X, Y):
+        t = np.clip(X, 1.0, 3.0)
+        return np.hypot(X - t, Y - 1.0) - 0.1
+
+    near_cap = np.hypot(X - np.clip(X, 1, 3), Y - 1) < 0.5
+    _overlap_sandwich(np.where(near_cap, occ, False), spec, cap_sd)
 
 
 def test_ground_truth_indexing_and_resolution(tmp_path):

@@ -26,8 +26,9 @@ NEAR_M = 0.3
 class PotentialFieldPolicy:
     """Plan on the env's current map and follow the path: ``action = policy(obs)``.
 
-    Every ``replan_every`` steps, on a new episode, when the path ahead runs
-    into a cell the map now calls occupied, or when the follower reports the
+    Every ``replan_every`` steps, on a new episode, when the path ahead passes
+    closer than ``tight_factor`` × robot radius to a cell the map now calls
+    occupied, or when the follower reports the
     end of a path that does not reach the goal, it plans from the robot's
     pose to the goal on ``env.unwrapped.current_map()``. Each step of the
     chain below is needed by the end-to-end test (``tests/env/
@@ -225,7 +226,7 @@ class PotentialFieldPolicy:
         env = self.env
         spec = env.map_spec
         grid = np.array(env.current_map(), dtype=np.float32, copy=True)
-        radius = float(self.config.field.robot_radius) + 1.5 * spec.resolution
+        radius = float(self.config.field.robot_radius) + 0.5 * spec.resolution
         xs, ys = spec.cell_centres()
         threshold = float(self.config.field.obstacle_threshold)
         free_value = np.float32(min(0.5, threshold) - 0.1)
@@ -235,7 +236,7 @@ class PotentialFieldPolicy:
         return grid
 
     def _blocked(self, pose: np.ndarray) -> bool:
-        """Whether the next ``lookahead`` metres of path cross a cell now mapped occupied."""
+        """Whether the next ``lookahead`` metres of path pass too close to a cell now mapped occupied."""
         if self._path is None or self.lookahead == 0:
             return False
         env = self.env
@@ -259,7 +260,16 @@ class PotentialFieldPolicy:
         rows, cols = spec.world_to_cell(xs, ys, check=False)
         inside = spec.in_bounds(rows, cols)
         threshold = float(self.config.field.obstacle_threshold)
-        return bool(np.any(grid[rows[inside], cols[inside]] >= threshold))
+        # Blocked when a cell now mapped occupied lies closer to the path than
+        # the tight inflation (``tight_factor`` × robot radius) that any path of
+        # ours keeps at planning time: an obstacle beside the path (a door
+        # frame the sonar has only just resolved) matters as much as one on it.
+        obstacles = grid >= threshold
+        if not obstacles.any():
+            return False
+        clearance = ndimage.distance_transform_edt(~obstacles) * spec.resolution
+        need = self.tight_factor * float(self.config.field.robot_radius)
+        return bool(np.any(clearance[rows[inside], cols[inside]] < need))
 
     def _turn_toward_goal(self, pose: np.ndarray) -> np.ndarray:
         # Turn one way only: alternating toward the goal bearing would sweep

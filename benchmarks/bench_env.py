@@ -23,7 +23,6 @@ Run ``python -m benchmarks.bench_env`` (add ``--quick`` for a short run).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
@@ -31,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 import sim
+from benchmarks._timing import main
 
 CAMERA = {"camera_width": 320, "camera_height": 240}
 
@@ -150,18 +150,5 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short runs")
-    args = parser.parse_args()
-    rows = run(quick=args.quick)
-    print(f"{'what':62s} {'value':>10s} {'unit':8s} {'reference':>10s} {'ratio':>6s}  target")
-    for r in rows:
-        ref = "" if r["reference"] is None else f"{r['reference']:.1f}"
-        ratio = "" if r["ratio"] is None else f"{r['ratio']:.2f}"
-        print(f"{r['what']:62s} {r['value']:10.1f} {r['unit']:8s} {ref:>10s} {ratio:>6s}  "
-              f"{r['target']}")
-
-
 if __name__ == "__main__":
-    main()
+    main(run)

@@ -22,11 +22,10 @@ The fusion-stereo helper times SIFT in ``benchmarks/bench_stereo.py``.
 from __future__ import annotations
 
 import math
-import sys
-import time
 
 import numpy as np
 
+from benchmarks._timing import main, median_time
 from fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, ds_combine
 from fusion.sonar import _beam_bbox, apply_scan, sonar_evidence_dense
 
@@ -46,16 +45,6 @@ def ring_scan(worst: bool = False, seed: int = 0) -> SonarScan:
         no_echo[:] = True
     ranges[no_echo] = MODEL.max_range
     return SonarScan(ranges, poses, MODEL.aperture, MODEL.min_range, MODEL.max_range, no_echo)
-
-
-def _median_time(fn, repeats: int, setup=None) -> float:
-    times = []
-    for _ in range(repeats):
-        state = setup() if setup is not None else None
-        t0 = time.perf_counter()
-        fn(state)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def numpy_scan_update(scan: SonarScan, lo: np.ndarray, masses: np.ndarray, spec: GridSpec,
@@ -104,8 +93,8 @@ def bench_scan(worst: bool, repeats: int) -> list[dict]:
     b, d = fresh()
     n_upd = apply_scan(scan, MODEL, SPEC, bayes=b, ds=d)  # compile / cache load, untimed
     # Bounding-box cells visited (work), for the record.
-    t_numba = _median_time(lambda s: apply_scan(scan, MODEL, SPEC, bayes=s[0], ds=s[1]),
-                           repeats, fresh)
+    t_numba = median_time(lambda s: apply_scan(scan, MODEL, SPEC, bayes=s[0], ds=s[1]),
+                           repeats, setup=fresh)
 
     def fresh_np():
         m = np.zeros((*SPEC.shape, 3), np.float32)
@@ -113,10 +102,10 @@ def bench_scan(worst: bool, repeats: int) -> list[dict]:
         return np.zeros(SPEC.shape, np.float32), m
 
     reps_ref = max(3, repeats // 20)
-    t_dense = _median_time(lambda s: numpy_scan_update(scan, s[0], s[1], SPEC, False),
-                           reps_ref, fresh_np)
-    t_win = _median_time(lambda s: numpy_scan_update(scan, s[0], s[1], SPEC, True),
-                         max(5, repeats // 5), fresh_np)
+    t_dense = median_time(lambda s: numpy_scan_update(scan, s[0], s[1], SPEC, False),
+                           reps_ref, setup=fresh_np)
+    t_win = median_time(lambda s: numpy_scan_update(scan, s[0], s[1], SPEC, True),
+                         max(5, repeats // 5), setup=fresh_np)
     rate = 2 * n_upd / t_numba / 1e6
     return [
         dict(what=f"{label}: Bayes + DS update, numba", value=t_numba * 1e3, unit="ms",
@@ -145,9 +134,9 @@ def bench_combine(repeats: int) -> list[dict]:
     dst = np.empty_like(src)
     np.copyto(dst, src)
     reps = repeats * 2
-    t_copy = _median_time(lambda s: np.copyto(dst, src), reps)
-    t_out = _median_time(lambda s: ds_combine(m1, m2, out=out, conflict_out=k), reps)
-    t_alloc = _median_time(lambda s: ds_combine(m1, m2), reps)
+    t_copy = median_time(lambda: np.copyto(dst, src), reps)
+    t_out = median_time(lambda: ds_combine(m1, m2, out=out, conflict_out=k), reps)
+    t_alloc = median_time(lambda: ds_combine(m1, m2), reps)
     return [
         dict(what="ds_combine 2 x 400x400x3, preallocated out", value=t_out * 1e3, unit="ms",
              reference=t_copy * 1e3, ratio=t_out / t_copy, target="<= 1.5 x copyto"),
@@ -163,15 +152,5 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def _table(rows: list[dict]) -> str:
-    lines = [f"{'what':72s} {'value':>10s} {'unit':5s} {'reference':>10s} {'ratio':>8s}  target"]
-    for r in rows:
-        ref = "" if r["reference"] is None else f"{r['reference']:10.3f}"
-        ratio = "" if r["ratio"] is None else f"{r['ratio']:8.2f}"
-        lines.append(f"{r['what']:72s} {r['value']:10.3f} {r['unit']:5s} {ref:>10s} "
-                     f"{ratio:>8s}  {r['target']}")
-    return "\n".join(lines)
-
-
 if __name__ == "__main__":
-    print(_table(run(quick="--quick" in sys.argv)))
+    main(run)

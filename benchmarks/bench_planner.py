@@ -31,12 +31,11 @@ Run: ``python -m benchmarks.bench_planner [--quick]``.
 from __future__ import annotations
 
 import math
-import statistics
-import sys
 import time
 
 import numpy as np
 
+from benchmarks._timing import main, median_time
 from fusion import GridSpec
 from planner import FieldConfig, PlannerConfig, PotentialField, plan
 
@@ -155,15 +154,6 @@ def reference_descent(pmap, spec, start, goal, max_steps: int = 100_000):
     raise RuntimeError("reference descent did not reach the goal")
 
 
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
 def _check_same_u(pmap, field: PotentialField, what: str) -> None:
     rows = sorted(pmap)
     ref = np.array([pmap[r] for r in rows])
@@ -176,7 +166,7 @@ def _ours(m, spec, start, goal, cfg, repeats):
     result = plan(m, spec, start, goal, cfg)  # warm-up, and the plan we report on
     if not result.reached:
         raise RuntimeError(f"benchmark plan did not reach the goal: {result.status}")
-    return result, _median_time(lambda: plan(m, spec, start, goal, cfg), repeats)
+    return result, median_time(lambda: plan(m, spec, start, goal, cfg), repeats)
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -239,7 +229,7 @@ def run(quick: bool = False) -> list[dict]:
         "value": t_esc_s * 1e3, "unit": "ms", "reference": None, "ratio": None,
         "target": "<= 50 ms",
     })
-    t_field = _median_time(lambda: PotentialField(m, spec, cfg.field, goal=goal).U, 5)
+    t_field = median_time(lambda: PotentialField(m, spec, cfg.field, goal=goal).U, 5)
     rows.append({
         "what": "field build only (EDT, U), office", "value": t_field * 1e3, "unit": "ms",
         "reference": None, "ratio": None, "target": "",
@@ -247,19 +237,5 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def _table(rows: list[dict]) -> str:
-    width = max(len(r["what"]) for r in rows)
-    head = f"{'what':{width}s} {'value':>10s} {'unit':4s} {'reference':>11s} {'ratio':>8s}  target"
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        ref = "" if r["reference"] is None else f"{r['reference']:.1f}"
-        ratio = "" if r["ratio"] is None else f"{r['ratio']:.0f}x"
-        val = f"{r['value']:10.2f}"
-        lines.append(
-            f"{r['what']:{width}s} {val} {r['unit']:4s} {ref:>11s} {ratio:>8s}  {r['target']}"
-        )
-    return "\n".join(lines)
-
-
 if __name__ == "__main__":
-    print(_table(run(quick="--quick" in sys.argv[1:])))
+    main(run)

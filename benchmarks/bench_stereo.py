@@ -16,12 +16,12 @@ OpenCV's thread count is left at its default and printed.
 
 from __future__ import annotations
 
-import sys
 import time
 
 import cv2
 import numpy as np
 
+from benchmarks._timing import main
 from fusion import GridSpec, StereoConfig, detect_landmarks, landmark_evidence
 from fusion.stereo import _sift
 
@@ -150,16 +150,5 @@ def run(quick: bool = False) -> list[dict]:
     ]
 
 
-def _table(rows: list[dict]) -> str:
-    lines = [f"{'what':<86} {'value':>9} {'unit':<4} {'reference':>9} {'ratio':>6}  target"]
-    for r in rows:
-        ref = "-" if r["reference"] is None else f"{r['reference']:.2f}"
-        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}"
-        lines.append(
-            f"{r['what']:<86} {r['value']:>9.2f} {r['unit']:<4} {ref:>9} {ratio:>6}  {r['target']}"
-        )
-    return "\n".join(lines)
-
-
 if __name__ == "__main__":
-    print(_table(run(quick="--quick" in sys.argv[1:])))
+    main(run)

@@ -9,25 +9,14 @@ rendered by the same renderer).
 
 from __future__ import annotations
 
-import statistics
 import sys
-import time
 
 import mujoco
 import numpy as np
 
 import sim
+from benchmarks._timing import main, median_time
 from sim import make_world
-
-
-def _median_time(fn, repeats: int) -> float:
-    fn()  # warm-up: first render compiles shaders and uploads textures
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -49,9 +38,9 @@ def run(quick: bool = False) -> list[dict]:
         def raw():
             mujoco.mj_step(m, d, int(sim_seconds / m.opt.timestep))
 
-        t_drive = _median_time(drive, repeats)
+        t_drive = median_time(drive, repeats, warmup=True)
         world.reset()
-        t_raw = _median_time(raw, repeats)
+        t_raw = median_time(raw, repeats, warmup=True)
         rtf, rtf_raw = sim_seconds / t_drive, sim_seconds / t_raw
         results.append(
             dict(
@@ -63,7 +52,7 @@ def run(quick: bool = False) -> list[dict]:
                 target=">= 200",
             )
         )
-        t_scan = _median_time(lambda: [world.sonar() for _ in range(20)], repeats) / 20
+        t_scan = median_time(lambda: [world.sonar() for _ in range(20)], repeats, warmup=True) / 20
         results.append(
             dict(
                 what=f"one sonar scan, robot at rest ({len(world._ray_local) * 16} rays)",
@@ -82,7 +71,11 @@ def run(quick: bool = False) -> list[dict]:
             print(f"stereo skipped: {exc}", file=sys.stderr)
             return results
         frames = 10 if quick else 30
-        t_pair = _median_time(lambda: [world.stereo() for _ in range(frames)], repeats) / frames
+
+        def pairs():
+            return [world.stereo() for _ in range(frames)]
+
+        t_pair = median_time(pairs, repeats, warmup=True) / frames
         renderer, cam, opt = world._renderer, world._cams[0], world._scene_option
 
         def single():
@@ -90,7 +83,7 @@ def run(quick: bool = False) -> list[dict]:
                 renderer.update_scene(d, camera=cam, scene_option=opt)
                 renderer.render()
 
-        t_single = _median_time(single, repeats) / frames
+        t_single = median_time(single, repeats, warmup=True) / frames
         results.append(
             dict(
                 what="stereo pair 320x240 (office)",
@@ -104,18 +97,5 @@ def run(quick: bool = False) -> list[dict]:
     return results
 
 
-def _table(rows: list[dict]) -> str:
-    head = f"{'what':<52} {'value':>10} {'unit':<16} {'reference':>10} {'ratio':>7}  target"
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        ref = "" if r["reference"] is None else f"{r['reference']:.4g}"
-        ratio = "" if r["ratio"] is None else f"{r['ratio']:.3g}"
-        lines.append(
-            f"{r['what']:<52} {r['value']:>10.4g} {r['unit']:<16} {ref:>10} {ratio:>7}  "
-            f"{r['target']}"
-        )
-    return "\n".join(lines)
-
-
 if __name__ == "__main__":
-    print(_table(run(quick="--quick" in sys.argv)))
+    main(run)

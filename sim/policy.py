@@ -236,7 +236,7 @@ class PotentialFieldPolicy:
         return grid
 
     def _blocked(self, pose: np.ndarray) -> bool:
-        """Whether the next ``lookahead`` metres of path pass too close to a cell now mapped occupied."""
+        """Whether the path ahead (``lookahead`` metres) passes too close to an occupied cell."""
         if self._path is None or self.lookahead == 0:
             return False
         env = self.env

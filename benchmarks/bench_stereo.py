@@ -110,12 +110,15 @@ def run(quick: bool = False) -> list[dict]:
     n_kp = len(sift.detect(gray, None))
 
     seq = StereoConfig(parallel=False)
+    two = StereoConfig(octave_layers=2)
+    lm2 = detect_landmarks(left, right, INTRINSICS, BASELINE, pose, two)
     spec = GridSpec(origin=(0.0, 0.0), resolution=0.05, shape=(400, 400))
-    t_ref, t_tot, t_seq, t_ev = _medians_ms(
+    t_ref, t_tot, t_seq, t_two, t_ev = _medians_ms(
         [
             lambda: sift.detectAndCompute(gray, None),
             lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, cfg),
             lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, seq),
+            lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, two),
             lambda: landmark_evidence(lm, spec, cfg),
         ],
         repeats,
@@ -137,6 +140,15 @@ def run(quick: bool = False) -> list[dict]:
             "unit": "ms",
             "reference": t_ref,
             "ratio": t_seq / t_ref,
+            "target": "<= 25 ms",
+        },
+        {
+            "what": f"detect_landmarks, same pair, StereoConfig(octave_layers=2) ({len(lm2)} "
+            "landmarks)",
+            "value": t_two,
+            "unit": "ms",
+            "reference": t_ref,
+            "ratio": t_two / t_ref,
             "target": "<= 25 ms",
         },
         {

@@ -96,6 +96,11 @@ class StereoConfig:
         cap bounds the time per frame.
     contrast_threshold : float, default 0.04
         SIFT's ``contrastThreshold`` (OpenCV's default).
+    octave_layers : int, default 3
+        SIFT's ``nOctaveLayers``: scales sampled per octave (Lowe's 3, which
+        his repeatability study found best). 2 makes detection about 30 %
+        cheaper at some loss of repeatability: the trade to make when a frame
+        budget is tight (see ``benchmarks/bench_stereo.py``).
     footprint_sigmas : float, default 3.0
         The Gaussian footprint is truncated at this Mahalanobis distance.
     free_stop_sigmas : float, default 2.0
@@ -125,6 +130,7 @@ class StereoConfig:
     m_max: float = 0.98
     n_features: int = 500
     contrast_threshold: float = 0.04
+    octave_layers: int = 3
     footprint_sigmas: float = 3.0
     free_stop_sigmas: float = 2.0
     parallel: bool = True
@@ -178,17 +184,25 @@ class StereoConfig:
                 f"StereoConfig.n_features must be a non-negative integer, got {self.n_features!r}"
             )
         object.__setattr__(self, "n_features", int(self.n_features))
+        if int(self.octave_layers) != self.octave_layers or not 1 <= self.octave_layers <= 8:
+            raise ValueError(
+                f"StereoConfig.octave_layers must be an integer in [1, 8], "
+                f"got {self.octave_layers!r}"
+            )
+        object.__setattr__(self, "octave_layers", int(self.octave_layers))
 
 
 _DEFAULT = StereoConfig()
 
 
 @functools.lru_cache(maxsize=8)
-def _sift(n_features: int, contrast_threshold: float, side: int = 0) -> cv2.SIFT:
+def _sift(n_features: int, contrast_threshold: float, side: int = 0,
+          octave_layers: int = 3) -> cv2.SIFT:
     # Creating a SIFT object allocates its tables; do it once per setting per
     # process. One object per image side, so the two concurrent
     # detectAndCompute calls never share an object.
-    return cv2.SIFT_create(nfeatures=n_features, contrastThreshold=contrast_threshold)
+    return cv2.SIFT_create(nfeatures=n_features, nOctaveLayers=octave_layers,
+                           contrastThreshold=contrast_threshold)
 
 
 _POOL: tuple[int, ThreadPoolExecutor] | None = None
@@ -205,8 +219,8 @@ def _pool() -> ThreadPoolExecutor:
 
 def _detect_pair(gl: np.ndarray, gr: np.ndarray, cfg: StereoConfig):
     """SIFT keypoints and descriptors of both images, concurrently if configured."""
-    sift_l = _sift(cfg.n_features, float(cfg.contrast_threshold), 0)
-    sift_r = _sift(cfg.n_features, float(cfg.contrast_threshold), 1)
+    sift_l = _sift(cfg.n_features, float(cfg.contrast_threshold), 0, cfg.octave_layers)
+    sift_r = _sift(cfg.n_features, float(cfg.contrast_threshold), 1, cfg.octave_layers)
     if not cfg.parallel:
         return sift_l.detectAndCompute(gl, None), sift_r.detectAndCompute(gr, None)
     # OpenCV releases the GIL, and SIFT's own parallel loops leave cores idle

@@ -8,6 +8,7 @@ whole grid and against the segment geometry of the free rays.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -95,6 +96,13 @@ def test_integer_shift_depth_matches_plane(d: int, seed: int) -> None:
     lm = detect_landmarks(left, right, INTR, B, np.eye(4), WIDE, time=3.5)
     check_plane(lm, np.eye(4), z, WIDE)
     assert lm.time == 3.5
+
+
+def test_two_octave_layers_still_triangulate_the_plane() -> None:
+    left, right = plane_pair(15, 3)
+    cfg = dataclasses.replace(WIDE, octave_layers=2)
+    lm = detect_landmarks(left, right, INTR, B, np.eye(4), cfg)
+    check_plane(lm, np.eye(4), FX * B / 15, cfg)
 
 
 def test_subpixel_shift_by_warp_affine() -> None:
@@ -245,6 +253,8 @@ def test_bad_input_raises() -> None:
         ({"w_occupied": 0.99}, "w_occupied"),
         ({"w_free": -0.1}, "w_free"),
         ({"n_features": 2.5}, "n_features"),
+        ({"octave_layers": 0}, "octave_layers"),
+        ({"octave_layers": 2.5}, "octave_layers"),
         ({"footprint_sigmas": 0.0}, "footprint_sigmas"),
         ({"free_stop_sigmas": -1.0}, "free_stop_sigmas"),
     ],

@@ -6,6 +6,9 @@ plan on exactly the space the potential-field planner may use. Moves are
 8-connected with costs ``res`` and ``res·√2``; diagonal moves between two free
 cells are allowed even past an obstacle corner, because the free-cell margin
 already guarantees every such step keeps the robot's clearance.
+
+The wavefront is a numba kernel (:func:`fusion.sonar.cached_njit`: compiled
+on first use, cached on disk where the install allows it).
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ import math
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
+from fusion.sonar import cached_njit
 from fusion.types import GridSpec
 
 from .field import FieldConfig, PotentialField, _check_point
@@ -67,19 +70,107 @@ def grid_graph(free: np.ndarray, resolution: float = 1.0) -> csr_matrix:
     return coo_matrix((d, (r, c)), shape=(h * w, h * w)).tocsr()
 
 
+@cached_njit
+def _wavefront(free, src, side, diag):
+    """Dijkstra from flat cell ``src`` over the 8-connected ``free`` cells, (H*W,) distances.
+
+    Only two edge costs exist, so instead of a heap there is one FIFO queue
+    per cost: cells are settled in nondecreasing distance, hence the keys
+    pushed into each queue (settled distance + that queue's cost) arrive
+    sorted, and the next cell to settle is the smaller of the two heads.
+    Stale entries (a cell improved after it was queued) are skipped on pop.
+    """
+    h, w = free.shape
+    n = h * w
+    dist = np.full(n, np.inf)
+    if not free.flat[src]:
+        return dist
+    # Each cell is queued at most once per improving neighbour: <= 4 per queue.
+    cap = 4 * n + 1
+    sk = np.empty(cap)
+    sv = np.empty(cap, np.int64)
+    dk = np.empty(cap)
+    dv = np.empty(cap, np.int64)
+    s_head = s_tail = d_head = d_tail = 0
+    dist[src] = 0.0
+    sk[0] = 0.0
+    sv[0] = src
+    s_tail = 1
+    while s_head < s_tail or d_head < d_tail:
+        if d_head == d_tail or (s_head < s_tail and sk[s_head] <= dk[d_head]):
+            key = sk[s_head]
+            u = sv[s_head]
+            s_head += 1
+        else:
+            key = dk[d_head]
+            u = dv[d_head]
+            d_head += 1
+        if key > dist[u]:
+            continue  # stale: u was reached more cheaply after this entry was queued
+        ur = u // w
+        uc = u - ur * w
+        for dr in range(-1, 2):
+            vr = ur + dr
+            if vr < 0 or vr >= h:
+                continue
+            for dc in range(-1, 2):
+                vc = uc + dc
+                if (dr == 0 and dc == 0) or vc < 0 or vc >= w or not free[vr, vc]:
+                    continue
+                v = vr * w + vc
+                if dr == 0 or dc == 0:
+                    nd = key + side
+                    if nd < dist[v]:
+                        dist[v] = nd
+                        sk[s_tail] = nd
+                        sv[s_tail] = v
+                        s_tail += 1
+                else:
+                    nd = key + diag
+                    if nd < dist[v]:
+                        dist[v] = nd
+                        dk[d_tail] = nd
+                        dv[d_tail] = v
+                        d_tail += 1
+    return dist
+
+
 def navigation_function(free: np.ndarray, spec: GridSpec, goal_cell: tuple[int, int]) -> np.ndarray:
     """Wavefront navigation function: 8-connected geodesic distance (m) to ``goal_cell``.
 
-    ``inf`` on cells that cannot reach the goal. Every reachable cell other than
-    the goal has a strictly lower neighbour, so descending it has no local minima.
+    ``inf`` on cells that cannot reach the goal (all cells if the goal cell is
+    not free). Every reachable cell other than the goal has a strictly lower
+    neighbour, so descending it has no local minima.
+
+    The distances are those of ``scipy.sparse.csgraph.dijkstra`` on
+    :func:`grid_graph` bit for bit (tested): both relax ``d(u) + w`` in
+    float64 with the same weights ``res`` and ``√2·res``, and the values a
+    correct Dijkstra settles are then unique, whatever order ties are broken in.
+
+    Parameters
+    ----------
+    free : (H, W) bool array_like
+        Cells the robot may occupy (``PotentialField.free``).
+    spec : fusion.GridSpec
+        Its grid; ``spec.shape`` must equal ``free.shape``.
+    goal_cell : (row, col)
+        The source of the wavefront, inside the grid.
+
+    Returns
+    -------
+    (H, W) float64
+        Geodesic distance in metres.
     """
+    free = np.ascontiguousarray(free, dtype=np.bool_)
     h, w = spec.shape
-    g = grid_graph(free, spec.resolution)
-    src = int(goal_cell[0]) * w + int(goal_cell[1])
-    dist = dijkstra(g, directed=False, indices=src)
-    dist = dist.reshape(h, w)
-    dist[~np.asarray(free, bool)] = np.inf
-    return dist
+    if free.shape != (h, w):
+        raise ValueError(f"free has shape {free.shape}, spec.shape is {spec.shape}")
+    gr, gc = (int(v) for v in goal_cell)
+    if not (0 <= gr < h and 0 <= gc < w):
+        raise ValueError(f"goal_cell {goal_cell!r} is outside the {h}x{w} grid")
+    res = float(spec.resolution)
+    # Same float64 weights as grid_graph's (cost * resolution).
+    return _wavefront(free, gr * w + gc, 1.0 * res, _SQRT2 * res).reshape(h, w)
 
 
 def _astar_cells(free: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> list[int] | None:

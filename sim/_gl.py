@@ -33,7 +33,8 @@ def configure_gl() -> str | None:
 
     Leaves a user's ``MUJOCO_GL`` alone. With no ``MUJOCO_GL`` and no display
     (Linux without ``DISPLAY``/``WAYLAND_DISPLAY``), sets ``MUJOCO_GL=egl``,
-    or ``osmesa`` when libEGL is not installed but libOSMesa is.
+    or ``osmesa`` when libEGL is not installed but libOSMesa is; with neither
+    installed it sets nothing (see :func:`check_gl` for the error).
 
     Returns
     -------
@@ -49,7 +50,13 @@ def configure_gl() -> str | None:
         # Fall back at configure time: once PyOpenGL is bound to a platform it
         # cannot switch in the same process. If mujoco is already imported,
         # check_gl repairs its choice before the first context is made.
-        chosen = next((b for b in HEADLESS_BACKENDS if _library_present(b)), HEADLESS_BACKENDS[0])
+        chosen = next((b for b in HEADLESS_BACKENDS if _library_present(b)), None)
+        if chosen is None:
+            # Neither library is installed. Naming a backend anyway would make
+            # `import mujoco` itself fail (it imports the backend eagerly), and
+            # sonar-only work needs no GL at all: leave MUJOCO_GL unset, and
+            # let check_gl raise the error naming the packages on first render.
+            return None
         os.environ["MUJOCO_GL"] = chosen
         # PyOpenGL must agree with MuJoCo on the platform.
         os.environ.setdefault("PYOPENGL_PLATFORM", chosen)

@@ -20,7 +20,17 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-import mujoco
+try:
+    import mujoco
+except (ImportError, AttributeError, RuntimeError) as _exc:  # pragma: no cover - bad GL set-up
+    # mujoco imports its GL backend eagerly: a MUJOCO_GL naming a backend whose
+    # library is missing fails here with PyOpenGL's own obscure message.
+    from ._gl import INSTALL_HINT, GLUnavailableError
+
+    raise GLUnavailableError(
+        f"importing mujoco failed with MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} "
+        f"({type(_exc).__name__}: {_exc}); {INSTALL_HINT}"
+    ) from _exc
 import numpy as np
 
 from fusion.types import GridSpec, SonarScan, StereoFrame

@@ -114,3 +114,55 @@ def test_navigation_function_has_no_local_minima():
         nb = [nav[r + dr, c + dc] for dr, dc in NB8 if 0 <= r + dr < h and 0 <= c + dc < w]
         assert min(nb) < nav[r, c]
     assert np.all(np.isinf(nav[~f.free]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 100_000),
+    density=st.floats(0.0, 0.6),
+    rows=st.integers(1, 16),
+    cols=st.integers(1, 16),
+    res=st.sampled_from([0.05, 0.1, 0.07, 1.0 / 3.0]),
+)
+def test_navigation_function_equals_scipy_dijkstra(seed, density, rows, cols, res):
+    # Bit for bit, inf included: at these densities many free cells are walled
+    # off from the goal, and the goal itself is sometimes an obstacle.
+    rng = np.random.default_rng(seed)
+    spec = GridSpec((0.3, -1.0), res, (rows, cols))
+    free = rng.random(spec.shape) >= density
+    goal = (int(rng.integers(rows)), int(rng.integers(cols)))
+    want = dijkstra(reference_graph(free, res), indices=goal[0] * cols + goal[1])
+    want = want.reshape(rows, cols)
+    want[~free] = np.inf  # an obstacle goal reaches nothing, not even itself
+    np.testing.assert_array_equal(navigation_function(free, spec, goal), want)
+
+
+def test_navigation_function_unreachable_and_large_grid():
+    # A full wall splits a 90 x 120 grid: the far side is free but unreachable.
+    rng = np.random.default_rng(11)
+    spec = GridSpec((0.0, 0.0), 0.05, (90, 120))
+    free = rng.random(spec.shape) >= 0.25
+    free[:, 70:72] = False
+    goal = tuple(int(v) for v in np.argwhere(free[:, :70])[0])
+    got = navigation_function(free, spec, goal)
+    want = dijkstra(reference_graph(free, spec.resolution), indices=goal[0] * 120 + goal[1])
+    np.testing.assert_array_equal(got, want.reshape(spec.shape))
+    assert free[:, 72:].any()
+    assert np.all(np.isinf(got[:, 70:]))
+    assert np.isfinite(got[free]).sum() > 0.5 * free[:, :70].sum()
+    # An open grid: the octile distance by hand.
+    open_spec = GridSpec((0.0, 0.0), 0.5, (7, 9))
+    nav = navigation_function(np.ones(open_spec.shape, bool), open_spec, (2, 3))
+    dr, dc = np.abs(np.mgrid[0:7, 0:9] - np.array([2, 3])[:, None, None])
+    octile = 0.5 * (np.maximum(dr, dc) + (math.sqrt(2) - 1) * np.minimum(dr, dc))
+    np.testing.assert_allclose(nav, octile, rtol=1e-12)
+
+
+def test_navigation_function_rejects_bad_input():
+    spec = GridSpec((0.0, 0.0), 0.1, (4, 5))
+    free = np.ones(spec.shape, bool)
+    with pytest.raises(ValueError, match="shape"):
+        navigation_function(free.T, spec, (0, 0))
+    for cell in ((4, 0), (0, 5), (-1, 2)):
+        with pytest.raises(ValueError, match="goal_cell"):
+            navigation_function(free, spec, cell)

@@ -23,13 +23,36 @@ def headless(monkeypatch):
 
 @pytest.mark.parametrize(
     ("present", "chosen"),
-    [({"egl", "osmesa"}, "egl"), ({"egl"}, "egl"), ({"osmesa"}, "osmesa"), (set(), "egl")],
+    [({"egl", "osmesa"}, "egl"), ({"egl"}, "egl"), ({"osmesa"}, "osmesa")],
 )
 def test_headless_picks_egl_then_osmesa(headless, present, chosen):
     headless.setattr(_gl, "_library_present", lambda backend: backend in present)
     assert _gl.configure_gl() == chosen
     assert os.environ["MUJOCO_GL"] == chosen
     assert os.environ["PYOPENGL_PLATFORM"] == chosen
+
+
+def test_no_library_leaves_mujoco_gl_unset(headless):
+    """Naming a missing backend would break `import mujoco`; sonar-only work needs no GL."""
+    headless.setattr(_gl, "_library_present", lambda backend: False)
+    assert _gl.configure_gl() is None
+    assert "MUJOCO_GL" not in os.environ
+
+
+def test_bad_backend_gives_a_clear_error_at_import():
+    """A MUJOCO_GL whose library is missing: `import sim` names the packages, no PyOpenGL trace."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    env["MUJOCO_GL"] = "osmesa"
+    probe = "import ctypes.util, sys; sys.exit(0 if ctypes.util.find_library('OSMesa') else 3)"
+    if subprocess.run([sys.executable, "-c", probe], env=env).returncode == 0:
+        pytest.skip("OSMesa is installed here: no missing backend to provoke")
+    done = subprocess.run([sys.executable, "-c", "import sim"], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode != 0
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("sim._gl.GLUnavailableError")
+    assert "libosmesa6" in last
+    assert "MUJOCO_GL='osmesa'" in last
 
 
 def test_user_choice_and_display_are_left_alone(headless):

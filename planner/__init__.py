@@ -1,7 +1,8 @@
 """Potential-field path planning on occupancy maps, with reference planners and metrics.
 
-Pure numpy/scipy: imports ``fusion`` for :class:`fusion.GridSpec` only, never
-``mujoco`` or ``sim``. Equations (13)–(16) refer to the paper, in the
+numpy/scipy, plus one numba kernel (the wavefront in ``planner.grid``):
+imports ``fusion`` for :class:`fusion.GridSpec` and its ``cached_njit``
+decorator only, never ``mujoco`` or ``sim``. Equations (13)–(16) refer to the paper, in the
 corrected forms of ``shared/MODEL.md`` (see ``docs/planner.md``).
 """
 

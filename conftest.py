@@ -1,4 +1,9 @@
-"""Suite-wide: skip the tests marked ``gl`` cleanly where no OpenGL context can be made."""
+"""Suite-wide: skip the tests marked ``gl`` cleanly where no OpenGL context can be made.
+
+It sits at the repository root, not in tests/, so that pytest puts the root
+(where the packages are) on sys.path rather than tests/, whose fusion/, sim/,
+planner/ and benchmarks/ folders would otherwise shadow an editable install.
+"""
 
 import subprocess
 import sys
@@ -24,6 +29,7 @@ def _gl_status() -> tuple[bool, str]:
 
 
 def pytest_collection_modifyitems(config, items):
+    """Mark every ``gl`` test skipped, with the probe's reason, when no context can be made."""
     gl_items = [item for item in items if item.get_closest_marker("gl") is not None]
     if not gl_items:
         return

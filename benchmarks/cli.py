@@ -59,6 +59,12 @@ def _presets() -> list[str]:
     return ["fast", "full", "tiny"]
 
 
+_NO_ECHO_HELP = (
+    "how sonar readings with no echo are used: free (clear the cone to max range at reduced "
+    "weight, MODEL.md's default) or skip (ignore them; see docs/benchmarks.md) (default: free)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``sonarsift`` and its subcommands."""
     p = _Parser(prog="sonarsift",
@@ -85,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fast: 0.05 m grid, 320x240 images, stereo every 0.8 s (what CI "
                         "runs, ~15 s); full: stereo every 0.2 s; tiny: 0.1 m, 96x72, for "
                         "tests (default: fast)")
+    r.add_argument("--no-echo", choices=("free", "skip"), default="free",
+                   help=_NO_ECHO_HELP)
     r.add_argument("--out", default="sonarsift-out", help="output folder (default: sonarsift-out)")
     r.set_defaults(func=_cmd_reproduce)
 
@@ -102,6 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--address", default=None,
                    help="Ray cluster address (default: start a local Ray for the run)")
     b.add_argument("--preset", choices=_presets(), default="fast", help="(default: fast)")
+    b.add_argument("--no-echo", choices=("free", "skip"), default="free",
+                   help=_NO_ECHO_HELP)
     b.add_argument("--out", default="sonarsift-bench", help="results folder "
                                                             "(default: sonarsift-bench)")
     b.set_defaults(func=_cmd_bench)
@@ -126,6 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--start", type=_floats(3, "X,Y,THETA"), metavar="X,Y,THETA")
     rec.add_argument("--seed", type=_int, default=0)
     rec.add_argument("--preset", choices=_presets(), default="fast")
+    rec.add_argument("--no-echo", choices=("free", "skip"), default="free",
+                   help=_NO_ECHO_HELP)
     rec.add_argument("--images", action="store_true", help="also store the stereo images")
     rec.add_argument("--out", required=True, help="recording file, e.g. run.npz")
     rec.set_defaults(func=_cmd_record)
@@ -145,7 +157,7 @@ def _cmd_reproduce(a) -> int:
     from .reproduce import reproduce
 
     metrics = reproduce(a.out, scene=a.scene, start=a.start, goal=a.goal, seed=a.seed,
-                        preset=a.preset)
+                        preset=a.preset, no_echo=a.no_echo)
     run = metrics["run"]
     brier = {k: v["brier"] for k, v in metrics["maps"].items()}
     print(f"wrote {a.out}/report.md, metrics.json and figures ({run['wall_total_s']:.1f} s; "
@@ -157,7 +169,7 @@ def _cmd_bench(a) -> int:
     from .sweep import bench
 
     res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers, backend=a.backend,
-                address=a.address, preset=a.preset)
+                address=a.address, preset=a.preset, no_echo=a.no_echo)
     print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
           f"{res['n_skipped']} already done)")
     return 0
@@ -176,7 +188,7 @@ def _cmd_record(a) -> int:
     from .record import record
 
     res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
-                 images=a.images)
+                 images=a.images, no_echo=a.no_echo)
     print(f"wrote {res['path']} ({res['n_scans']} scans, {res['n_frames']} stereo frames)")
     return 0
 

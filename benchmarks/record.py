@@ -19,7 +19,8 @@ __all__ = ["map_recording", "mapper_kwargs_from_settings", "record", "spec_from_
 
 
 def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
-           preset: str = "fast", images: bool = False, progress: bool = True) -> dict:
+           preset: str = "fast", images: bool = False, progress: bool = True,
+           no_echo: str = "free") -> dict:
     """Drive the survey and save it to ``out`` (an ``.npz``).
 
     Returns
@@ -32,7 +33,7 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
     from .report import check_writable
     from .survey import get_preset, make_survey_world, run_survey
 
-    pre = get_preset(preset)
+    pre = get_preset(preset, no_echo=no_echo)
     out = os.fspath(out)
     world = make_survey_world(scene, seed=seed, start=start, preset=pre)
     with world:

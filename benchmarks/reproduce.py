@@ -37,6 +37,7 @@ def reproduce(
     seed: int = 0,
     preset: str = "fast",
     progress: bool = True,
+    no_echo: str = "free",
 ) -> dict:
     """Run the experiment and write every output into ``out``.
 
@@ -57,6 +58,8 @@ def reproduce(
         (and the layout of ``scene="random"``).
     preset : {"fast", "full", "tiny"}
         See :data:`benchmarks.survey.PRESETS`.
+    no_echo : {"free", "skip"}
+        The sonar model's no-echo rule (``fusion.SonarModel.no_echo``).
 
     Returns
     -------
@@ -75,7 +78,7 @@ def reproduce(
         score_maps,
     )
 
-    pre = get_preset(preset)
+    pre = get_preset(preset, no_echo=no_echo)
     t0 = time.perf_counter()
     # Build the world first: an unknown scene or a bad start fails before anything is written.
     world = make_survey_world(scene, seed=seed, start=start, preset=pre)
@@ -181,7 +184,7 @@ def reproduce(
         "run": {
             "scene": scene, "scene_name": getattr(world, "scene_name", scene), "seed": int(seed),
             "preset": pre.name, "resolution": spec.resolution, "start": list(start_pose),
-            "goal": list(goal), "plan_robot_radius": pre.plan_robot_radius,
+            "goal": list(goal), "plan_robot_radius": pre.plan_robot_radius, "no_echo": pre.no_echo,
             "truth_robot_radius": TRUTH_ROBOT_RADIUS, "n_scans": survey.n_scans,
             "n_frames": survey.n_frames,
             "survey_reached_end": survey.reached, "survey_collision": survey.collided,

@@ -91,6 +91,12 @@ class Preset:
         Obstacle inflation of the potential-field planner on the maps, metres
         (:data:`PLAN_ROBOT_RADIUS`); the MuJoCo drive and ``path_metrics`` on
         the ground truth judge the paths with the real robot.
+    no_echo : {"free", "skip"}
+        How the sonar inverse model uses a reading with no echo
+        (``fusion.SonarModel.no_echo``): MODEL.md's default "free" clears the
+        cone out to R_max at reduced weight; "skip" ignores the reading, the
+        better choice when echoes are lost to specular reflection
+        (``python -m benchmarks.study_no_echo``, docs/benchmarks.md).
     """
 
     name: str
@@ -104,8 +110,11 @@ class Preset:
     max_drive_s: float = 120.0
     noise: bool = True
     plan_robot_radius: float = PLAN_ROBOT_RADIUS
+    no_echo: str = "free"
 
     def __post_init__(self) -> None:
+        if self.no_echo not in ("free", "skip"):
+            raise ValueError(f"no-echo rule must be 'free' or 'skip', got {self.no_echo!r}")
         if not self.resolution > 0:
             raise ValueError(f"preset resolution must be > 0, got {self.resolution}")
         if self.camera_width < 16 or self.camera_height < 16:
@@ -141,12 +150,16 @@ PRESETS: dict[str, Preset] = {
 }
 
 
-def get_preset(name: str) -> Preset:
-    """Return the preset called ``name`` (``ValueError`` naming the choices otherwise)."""
+def get_preset(name: str, *, no_echo: str | None = None) -> Preset:
+    """Return the preset called ``name`` (``ValueError`` naming the choices otherwise).
+
+    ``no_echo`` overrides the preset's no-echo rule (``"free"`` or ``"skip"``).
+    """
     try:
-        return PRESETS[name]
+        pre = PRESETS[name]
     except KeyError:
         raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}") from None
+    return pre if no_echo is None else dataclasses.replace(pre, no_echo=no_echo)
 
 
 def _world_config(preset: Preset, seed: int):
@@ -357,7 +370,7 @@ class SurveyResult:
     sample_landmarks: Any = None
 
 
-def sonar_model_for(cfg, resolution: float):
+def sonar_model_for(cfg, resolution: float, no_echo: str = "free"):
     """Build the sonar inverse model matching a world's sonar ring.
 
     Aperture and ranges from the world's config; the range tolerance ε is the
@@ -372,6 +385,7 @@ def sonar_model_for(cfg, resolution: float):
         epsilon=max(float(default.epsilon), float(resolution)),
         min_range=float(cfg.sonar_min_range),
         max_range=float(cfg.sonar_max_range),
+        no_echo=no_echo,
     )
 
 
@@ -444,7 +458,8 @@ def run_survey(
     start = tuple(float(v) for v in world.pose())
     if route is None:
         route = survey_route(world, truth, spec, start[:2], preset)
-    mapper = fusion.Mapper(spec, sonar_model=sonar_model_for(world.config, spec.resolution))
+    mapper = fusion.Mapper(
+        spec, sonar_model=sonar_model_for(world.config, spec.resolution, preset.no_echo))
     follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
     scans, landmarks, frames, poses = [], [], [], []
     sample_frame, sample_lm, sample_spread = None, None, -1

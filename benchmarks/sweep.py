@@ -82,7 +82,7 @@ def run_task(task: dict) -> dict:
     _init_worker()
     from .survey import choose_goal, make_survey_world, plan_and_drive, run_survey, score_maps
 
-    pre = get_preset(task["preset"])
+    pre = get_preset(task["preset"], no_echo=task.get("no_echo", "free"))
     scene, seed = int(task["scene"]), int(task["seed"])
     t0 = time.perf_counter()
     world = make_survey_world("random", seed=seed, layout_seed=scene, preset=pre)
@@ -342,6 +342,7 @@ def bench(
     address: str | None = None,
     preset: str = "fast",
     progress: bool = True,
+    no_echo: str = "free",
 ) -> dict:
     """Run (or resume) the sweep and write results, summary and plots into ``out``.
 
@@ -363,11 +364,11 @@ def bench(
             import ray  # noqa: F401
         except ImportError:
             raise ValueError("--backend ray needs Ray: pip install 'sonarsift[ray]'") from None
-    pre = get_preset(preset)
+    pre = get_preset(preset, no_echo=no_echo)
     settings = _settings(pre)
     _open_results(out, settings)
     done = _load_done(out)
-    all_tasks = [{"scene": i, "seed": j, "preset": pre.name}
+    all_tasks = [{"scene": i, "seed": j, "preset": pre.name, "no_echo": pre.no_echo}
                  for i in range(scenes) for j in range(seeds)]
     todo = [t for t in all_tasks if task_name(t["scene"], t["seed"]) not in done]
     from .report import write_json

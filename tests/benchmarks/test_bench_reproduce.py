@@ -108,3 +108,37 @@ def test_unwritable_out_is_one_line_error(cli, tmp_path):
     assert err.startswith("sonarsift: error:")
     assert len(err.strip().splitlines()) == 1
     assert blocker.read_text() == "x"
+
+
+def test_no_echo_rule_reaches_the_sonar_model(tmp_path):
+    """--no-echo skip: recorded in metrics.json and the saved maps, and it changes the sonar map.
+
+    With skip, a reading with no echo adds no evidence at all, so the sonar grid
+    observes a subset of the cells the default rule (free) observes.
+    """
+    import numpy as np
+
+    import fusion
+    from benchmarks.cli import main
+
+    runs = {}
+    for rule in ("free", "skip"):
+        out = tmp_path / rule
+        assert main(["reproduce", "--preset", "tiny", "--no-echo", rule, "--out", str(out)]) == 0
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["run"]["no_echo"] == rule
+        saved = fusion.load_maps(out / "maps.npz")
+        assert json.dumps(saved.settings).count(f'"no_echo": "{rule}"') >= 1
+        runs[rule] = saved.layers["bayes_sonar"]
+    seen_free = runs["free"] != 0.5
+    seen_skip = runs["skip"] != 0.5
+    assert not np.any(seen_skip & ~seen_free)
+    assert seen_skip.sum() < seen_free.sum()
+
+
+def test_bad_no_echo_rule_is_a_one_line_error(cli, tmp_path):
+    rc, _, err = cli("reproduce", "--no-echo", "maybe", "--out", str(tmp_path / "o"))
+    assert rc == 2
+    assert err.startswith("sonarsift: error:")
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()

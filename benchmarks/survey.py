@@ -370,23 +370,17 @@ class SurveyResult:
     sample_landmarks: Any = None
 
 
-def sonar_model_for(cfg, resolution: float, no_echo: str = "free"):
+def sonar_model_for(cfg, no_echo: str = "free"):
     """Build the sonar inverse model matching a world's sonar ring.
 
-    Aperture and ranges from the world's config; the range tolerance ε is the
-    model's default but at least one cell, so the echo band cannot fall
-    between cell centres (the same choice as the env's).
+    The env's model (``sim.env.fusion_sonar_model``: aperture and ranges from
+    the world's config; ε widened to one cell by the model itself on coarse
+    grids) with this run's no-echo rule, so the env and the benchmarks map
+    alike.
     """
-    import fusion
+    from sim.env import fusion_sonar_model
 
-    default = fusion.SonarModel()
-    return fusion.SonarModel(
-        aperture=math.radians(float(cfg.sonar_aperture_deg)),
-        epsilon=max(float(default.epsilon), float(resolution)),
-        min_range=float(cfg.sonar_min_range),
-        max_range=float(cfg.sonar_max_range),
-        no_echo=no_echo,
-    )
+    return dataclasses.replace(fusion_sonar_model(cfg), no_echo=no_echo)
 
 
 def mapper_settings(mapper) -> dict:
@@ -459,7 +453,7 @@ def run_survey(
     if route is None:
         route = survey_route(world, truth, spec, start[:2], preset)
     mapper = fusion.Mapper(
-        spec, sonar_model=sonar_model_for(world.config, spec.resolution, preset.no_echo))
+        spec, sonar_model=sonar_model_for(world.config, preset.no_echo))
     follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
     scans, landmarks, frames, poses = [], [], [], []
     sample_frame, sample_lm, sample_spread = None, None, -1

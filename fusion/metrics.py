@@ -10,7 +10,6 @@ for how to read them.
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import rankdata
 
 __all__ = ["map_metrics"]
 
@@ -135,6 +134,9 @@ def map_metrics(
     if n_pos and n_neg:
         # Mann–Whitney: AUC = (R₊ − n₊(n₊+1)/2) / (n₊ n₋), R₊ the rank sum of
         # occupied cells with tied scores given their average rank.
+        # Imported here: scipy.stats costs ~0.5 s, half of `import fusion`.
+        from scipy.stats import rankdata
+
         ranks = rankdata(p, method="average")
         u = ranks[y].sum() - n_pos * (n_pos + 1) / 2.0
         out["auc"] = float(u / (n_pos * n_neg))

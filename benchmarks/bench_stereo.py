@@ -5,10 +5,17 @@ flat painted panels that give SIFT nothing), a textured floor band and three
 nearer boxes with their own textures, each layer shifted by its own disparity
 (painter's order, far to near), plus independent sensor noise in each image.
 
+The second workload is the one the project feeds SIFT: pairs rendered by
+MuJoCo in the built-in office along its survey route (skipped where no GL
+context can be made). Views differ in texture and so in keypoints; the row
+gives the median view and names the slowest.
+
 Reference, measured in the same run: ``cv2.SIFT.detectAndCompute`` alone on
 the left image, with the same detector settings. ``detect_landmarks`` runs it
 twice (left and right), so a ratio near 2 means matching, gating and
-triangulation cost little next to SIFT itself.
+triangulation cost little next to SIFT itself. The matcher row compares
+``fusion.stereo``'s BLAS ratio-test matcher with the ``cv2.BFMatcher``
+``knnMatch(k=2)`` loop it replaced, and checks that the matches are the same.
 
 Run ``python -m benchmarks.bench_stereo`` (``--quick`` for fewer repeats).
 OpenCV's thread count is left at its default and printed.
@@ -23,7 +30,7 @@ import numpy as np
 
 from benchmarks._timing import main
 from fusion import GridSpec, StereoConfig, detect_landmarks, landmark_evidence
-from fusion.stereo import _sift
+from fusion.stereo import _ratio_matches, _sift
 
 H, W = 240, 320
 FX = FY = 277.0  # 320x240 with a 47° vertical field of view
@@ -97,6 +104,41 @@ def _medians_ms(fns: list, repeats: int) -> list[float]:
     return [1e3 * float(np.median(t)) for t in times]
 
 
+def office_frames(n: int = 12) -> list:
+    """Render 320×240 stereo frames of the built-in office along its survey route.
+
+    The robot stands at ``n`` evenly spaced points of the route, facing the
+    next waypoint: the views the survey and the env actually feed SIFT.
+    Returns an empty list if no GL context can be made (the row is skipped).
+    """
+    import sim
+
+    try:
+        world = sim.make_world("office", config=sim.WorldConfig(camera_width=W, camera_height=H))
+    except sim.GLUnavailableError:  # pragma: no cover - only where GL is missing
+        return []
+    frames = []
+    with world:
+        route = world.survey_route()
+        for k in np.linspace(0, len(route) - 2, n).round().astype(int):
+            (x0, y0), (x1, y1) = route[k], route[k + 1]
+            world.reset((x0, y0, float(np.arctan2(y1 - y0, x1 - x0))))
+            try:
+                frames.append(world.stereo())
+            except sim.GLUnavailableError:  # pragma: no cover
+                return []
+    return frames
+
+
+def _bf_ratio(dl: np.ndarray, dr: np.ndarray, ratio: float) -> list[tuple[int, int]]:
+    # The matcher this module replaced: OpenCV's brute force, k = 2, Lowe's test.
+    out = []
+    for pair in cv2.BFMatcher(cv2.NORM_L2).knnMatch(dl, dr, k=2):
+        if len(pair) == 2 and pair[0].distance < ratio * pair[1].distance:
+            out.append((pair[0].queryIdx, pair[0].trainIdx))
+    return out
+
+
 def run(quick: bool = False) -> list[dict]:
     """Time the front end and its grid evidence; see the module docstring."""
     repeats = 5 if quick else 30
@@ -108,25 +150,53 @@ def run(quick: bool = False) -> list[dict]:
     # Warm-up (detector creation, first-call allocations) outside the timing.
     lm = detect_landmarks(left, right, INTRINSICS, BASELINE, pose, cfg)
     n_kp = len(sift.detect(gray, None))
+    _, dl = sift.detectAndCompute(gray, None)
+    _, dr = sift.detectAndCompute(cv2.cvtColor(right, cv2.COLOR_RGB2GRAY), None)
+    qi, ti = _ratio_matches(dl, dr, cfg.ratio)
+    same = set(zip(qi.tolist(), ti.tolist(), strict=True)) == set(_bf_ratio(dl, dr, cfg.ratio))
 
     seq = StereoConfig(parallel=False)
     two = StereoConfig(octave_layers=2)
     lm2 = detect_landmarks(left, right, INTRINSICS, BASELINE, pose, two)
     spec = GridSpec(origin=(0.0, 0.0), resolution=0.05, shape=(400, 400))
-    t_ref, t_tot, t_seq, t_two, t_ev = _medians_ms(
+    t_ref, t_tot, t_seq, t_two, t_ev, t_m, t_bf = _medians_ms(
         [
             lambda: sift.detectAndCompute(gray, None),
             lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, cfg),
             lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, seq),
             lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, two),
             lambda: landmark_evidence(lm, spec, cfg),
+            lambda: _ratio_matches(dl, dr, cfg.ratio),
+            lambda: _bf_ratio(dl, dr, cfg.ratio),
         ],
         repeats,
     )
     ev = landmark_evidence(lm, spec, cfg)
+    rows = []
+    frames = office_frames(4 if quick else 12)
+    if frames:
+        # Per frame: the median over repeats; the row gives the median frame
+        # and names the slowest (views differ in texture, so in keypoints).
+        per_frame, n_lms = [], []
+        for f in frames:
+            args = (f.left, f.right, f.intrinsics, f.baseline, f.left_pose, cfg)
+            n_lms.append(len(detect_landmarks(*args)))
+            (t_f,) = _medians_ms([lambda a=args: detect_landmarks(*a)], max(repeats // 3, 3))
+            per_frame.append(t_f)
+        rows.append({
+            "what": f"detect_landmarks, rendered office 320x240 pairs ({len(frames)} views of "
+                    f"the survey route, {np.median(n_lms):.0f} landmarks median; slowest "
+                    f"view {max(per_frame):.1f} ms)",
+            "value": float(np.median(per_frame)),
+            "unit": "ms",
+            "reference": t_ref,
+            "ratio": float(np.median(per_frame)) / t_ref,
+            "target": "<= 25 ms (median view)",
+        })
     return [
+        *rows,
         {
-            "what": f"detect_landmarks 320x240 pair ({n_kp} keypoints/left image, "
+            "what": f"detect_landmarks, synthetic textured pair ({n_kp} keypoints/left image, "
             f"{len(lm)} landmarks, cv2 threads {cv2.getNumThreads()})",
             "value": t_tot,
             "unit": "ms",
@@ -150,6 +220,15 @@ def run(quick: bool = False) -> list[dict]:
             "reference": t_ref,
             "ratio": t_two / t_ref,
             "target": "<= 25 ms",
+        },
+        {
+            "what": f"ratio-test matcher, {len(dl)}x{len(dr)} descriptors ({len(qi)} matches, "
+            f"{'identical to' if same else 'DIFFERENT from'} cv2.BFMatcher knnMatch k=2)",
+            "value": t_m,
+            "unit": "ms",
+            "reference": t_bf,
+            "ratio": t_m / t_bf,
+            "target": "none (reference: cv2.BFMatcher + ratio loop)",
         },
         {
             "what": f"landmark_evidence, {len(lm)} landmarks -> {len(ev)} cells, 400x400 @ 5 cm",

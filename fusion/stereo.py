@@ -4,8 +4,9 @@ The paper gives no maths for this part; ``shared/MODEL.md`` (section "SIFT
 stereo to grid evidence") is the reference and is followed here:
 
 1. Detect and describe with ``cv2.SIFT_create`` on both images (grayscale).
-2. Match left to right with a brute-force L2 ``knnMatch`` (k = 2) and Lowe's
-   ratio test.
+2. Match left to right by brute-force L2 nearest neighbours (the two nearest
+   of every left descriptor, as ``cv2.BFMatcher.knnMatch(k=2)`` gives them,
+   from one BLAS product) and Lowe's ratio test.
 3. Gate each match by the epipolar row difference ``|v_L - v_R|``, the
    disparity bounds ``d_min <= d <= d_max`` (``d = u_L - u_R``), the depth
    ``Z <= z_max`` and the world height band ``z_lo <= z_w <= z_hi`` (features a
@@ -90,17 +91,24 @@ class StereoConfig:
         missed feature in front of a surface is weak evidence of free space).
     m_max : float, default 0.98
         Cap on any evidence value, in (0, 1).
-    n_features : int, default 500
-        Cap on SIFT keypoints per image (``cv2.SIFT_create(nfeatures=...)``);
-        0 means no cap. The descriptor computation dominates the cost, so the
-        cap bounds the time per frame.
+    n_features : int, default 400
+        Cap on SIFT keypoints per image (``cv2.SIFT_create(nfeatures=...)``:
+        the strongest by DoG response are kept, the rest never described);
+        0 means no cap. Describing the kept keypoints is about half of SIFT's
+        cost, so the cap is the frame-time knob. The default is sized to the
+        25 ms budget for a 320×240 pair on 2 cores; each 100 keypoints more
+        cost about 2.5 ms a pair there and buy a little map quality
+        (``benchmarks/study_sift_features.py``, built-in office, fused maps:
+        AUC +0.006 and occupied IoU +0.009 at 500, +0.017 / +0.025 at 800),
+        while the SIFT-only map's Brier score gets slightly worse (the weaker
+        keypoints mismatch more). Raise it for larger images or a looser budget.
     contrast_threshold : float, default 0.04
         SIFT's ``contrastThreshold`` (OpenCV's default).
     octave_layers : int, default 3
         SIFT's ``nOctaveLayers``: scales sampled per octave (Lowe's 3, which
-        his repeatability study found best). 2 makes detection about 30 %
-        cheaper at some loss of repeatability: the trade to make when a frame
-        budget is tight (see ``benchmarks/bench_stereo.py``).
+        his repeatability study found best). With the keypoint cap, 2 is not
+        measurably faster at 320×240 (the capped descriptors dominate; see
+        ``benchmarks/bench_stereo.py``); it is an option for uncapped use.
     footprint_sigmas : float, default 3.0
         The Gaussian footprint is truncated at this Mahalanobis distance.
     free_stop_sigmas : float, default 2.0
@@ -128,7 +136,7 @@ class StereoConfig:
     w_occupied: float = 0.7
     w_free: float = 0.3
     m_max: float = 0.98
-    n_features: int = 500
+    n_features: int = 400
     contrast_threshold: float = 0.04
     octave_layers: int = 3
     footprint_sigmas: float = 3.0
@@ -233,8 +241,55 @@ def _detect_pair(gl: np.ndarray, gr: np.ndarray, cfg: StereoConfig):
 
 
 @functools.lru_cache(maxsize=1)
-def _matcher() -> cv2.BFMatcher:
-    return cv2.BFMatcher(cv2.NORM_L2, crossCheck=False)
+def _blas():
+    # threadpoolctl's view of the loaded BLAS libraries, found once per process.
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController().select(user_api="blas")
+
+
+def _ratio_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest right descriptor of each left one, kept if it passes Lowe's ratio test.
+
+    The same matches as ``cv2.BFMatcher(NORM_L2).knnMatch(dl, dr, k=2)``
+    followed by ``best < ratio * second``, in about a third of the time: the
+    squared distances come from one single-threaded BLAS product,
+    ``|a - b|² = |a|² - 2 a·b + |b|²``. OpenCV's SIFT descriptors are integers
+    in [0, 255] with ``|a|² ≈ 512²``, so every partial sum is an integer below
+    2²⁴ and float32 holds it exactly: there is no cancellation error, and the
+    test ``d₁² < ratio² d₂²`` is the distance test squared. Ties go to the
+    lower right index, as in the brute-force matcher. Needs two right
+    descriptors (the test needs a second best).
+
+    Returns
+    -------
+    qi, ti : (k,) int64
+        Indices into ``dl`` and ``dr`` of the accepted matches.
+    """
+    n, m = dl.shape[0], dr.shape[0]
+    if n == 0 or m < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    dl = np.ascontiguousarray(dl, dtype=np.float32)
+    dr = np.ascontiguousarray(dr, dtype=np.float32)
+    # One BLAS thread: a multi-threaded product leaves OpenBLAS's workers
+    # spinning for a while after it returns, and on 2 cores that spinning
+    # made the *next* frame's SIFT pair 12-17 ms slower (21 ms -> 33-39 ms,
+    # measured for numpy's and for cv2.gemm's OpenBLAS alike). The
+    # row-constant |a|² does not change the ranking; it is added back below.
+    with _blas().limit(limits=1):
+        score = dl @ dr.T
+    score *= -2.0
+    score += np.einsum("ij,ij->i", dr, dr)[None, :]
+    rows = np.arange(n)
+    best = np.argmin(score, axis=1)
+    s1 = score[rows, best].copy()
+    score[rows, best] = np.inf
+    s2 = score.min(axis=1)
+    nl = np.einsum("ij,ij->i", dl, dl)
+    d1 = np.maximum(s1 + nl, 0.0)
+    d2 = np.maximum(s2 + nl, 0.0)
+    keep = d1 < (ratio * ratio) * d2
+    return rows[keep].astype(np.int64), best[keep].astype(np.int64)
 
 
 def _gray(img, name: str) -> np.ndarray:
@@ -322,7 +377,7 @@ def detect_landmarks(
     Notes
     -----
     The SIFT detectors (one per image side) are created once per
-    ``(n_features, contrast_threshold)`` and process and cached; with
+    ``(n_features, contrast_threshold, octave_layers)`` per process and cached; with
     ``config.parallel`` the left image is processed in one module-level
     worker thread. ``cv2.setNumThreads`` is the caller's business.
     """
@@ -354,16 +409,11 @@ def detect_landmarks(
     if dl is None or len(kl) == 0 or dr is None or len(kr) < 2:
         # Nothing to match (the ratio test needs a second-best candidate).
         return empty
-    pairs = _matcher().knnMatch(dl, dr, k=2)
-    qi, ti = [], []
-    for pair in pairs:
-        if len(pair) == 2 and pair[0].distance < cfg.ratio * pair[1].distance:
-            qi.append(pair[0].queryIdx)
-            ti.append(pair[0].trainIdx)
-    if not qi:
+    qi, ti = _ratio_matches(dl, dr, cfg.ratio)
+    if qi.size == 0:
         return empty
-    pl = np.array([kl[i].pt for i in qi], dtype=np.float64)
-    pr = np.array([kr[i].pt for i in ti], dtype=np.float64)
+    pl = cv2.KeyPoint_convert(kl)[qi].astype(np.float64)
+    pr = cv2.KeyPoint_convert(kr)[ti].astype(np.float64)
     ul, vl = pl[:, 0], pl[:, 1]
     d = ul - pr[:, 0]
     keep = (np.abs(vl - pr[:, 1]) <= cfg.max_row_diff) & (d >= cfg.d_min) & (d <= cfg.d_max)

@@ -222,6 +222,72 @@ def test_ratio_test_rejects_repeated_texture() -> None:
     assert len(lm) <= 0.05 * len(unique)
 
 
+def _bf_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[set, set]:
+    """OpenCV's brute force + Lowe's test, and the left rows too close to call.
+
+    A row is "too close" when ``d1² ≈ ratio² d2²`` (float32 square roots in
+    OpenCV against exact squares in the matcher can round either way there).
+    """
+    out, unsure = set(), set()
+    d = ((dl[:, None, :].astype(np.int64) - dr[None, :, :]) ** 2).sum(-1)
+    for pair in cv2.BFMatcher(cv2.NORM_L2).knnMatch(dl, dr, k=2):
+        if len(pair) < 2:
+            continue
+        i = pair[0].queryIdx
+        two = np.sort(d[i])[:2]
+        if abs(two[0] - ratio**2 * two[1]) <= 1e-3 * max(two[1], 1):
+            unsure.add(i)
+        elif pair[0].distance < ratio * pair[1].distance:
+            out.add((i, pair[0].trainIdx))
+    return out, unsure
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(0, 40),
+    m=st.integers(0, 40),
+    dim=st.sampled_from([4, 16, 128]),
+    top=st.sampled_from([3, 255]),
+    ratio=st.sampled_from([0.5, 0.75, 1.0]),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_ratio_matcher_equals_cv2_bfmatcher(n, m, dim, top, ratio, seed) -> None:
+    # Integer-valued float32 descriptors, as SIFT gives; small value ranges
+    # (top=3) and few dimensions make ties and exact duplicates common.
+    from fusion.stereo import _ratio_matches
+
+    rng = np.random.default_rng(seed)
+    dl = rng.integers(0, top + 1, (n, dim)).astype(np.float32)
+    dr = rng.integers(0, top + 1, (m, dim)).astype(np.float32)
+    if n and m > 1 and rng.random() < 0.3:
+        dr[rng.integers(m)] = dl[rng.integers(n)]  # an exact match
+    qi, ti = _ratio_matches(dl, dr, ratio)
+    got = set(zip(qi.tolist(), ti.tolist(), strict=True))
+    if n == 0 or m < 2:
+        assert got == set()
+        return
+    want, unsure = _bf_matches(dl, dr, ratio)
+    assert {p for p in got if p[0] not in unsure} == want
+    assert len(set(qi.tolist())) == qi.size  # one match per left descriptor
+
+
+def test_ratio_matcher_on_real_sift_descriptors() -> None:
+    from fusion.stereo import _ratio_matches
+
+    rng = np.random.default_rng(5)
+    left = texture(rng, H, W)
+    right = np.ascontiguousarray(np.roll(left, -12, axis=1))
+    sift = cv2.SIFT_create(nfeatures=400)
+    _, dl = sift.detectAndCompute(left, None)
+    _, dr = sift.detectAndCompute(right, None)
+    assert len(dl) > 100
+    assert np.array_equal(dl, np.round(dl))
+    qi, ti = _ratio_matches(dl, dr, 0.75)
+    want, unsure = _bf_matches(dl, dr, 0.75)
+    assert len(want) > 50
+    assert {p for p in zip(qi.tolist(), ti.tolist(), strict=True) if p[0] not in unsure} == want
+
+
 def test_bad_input_raises() -> None:
     left, right = plane_pair(15)
     with pytest.raises(ValueError, match="differ in size"):

@@ -233,7 +233,7 @@ def _detect_pair(gl: np.ndarray, gr: np.ndarray, cfg: StereoConfig):
         return sift_l.detectAndCompute(gl, None), sift_r.detectAndCompute(gr, None)
     # OpenCV releases the GIL, and SIFT's own parallel loops leave cores idle
     # (octave set-up, keypoint filtering), so the two images overlap well:
-    # about 0.7x the sequential time on 2 cores (benchmarks/bench_stereo.py).
+    # 0.7-0.85x the sequential time on 2 cores (benchmarks/bench_stereo.py).
     # SIFT is deterministic, so the result does not depend on this.
     future = _pool().submit(sift_l.detectAndCompute, gl, None)
     right = sift_r.detectAndCompute(gr, None)

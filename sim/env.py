@@ -39,7 +39,7 @@ from gymnasium import spaces
 from scipy import ndimage
 
 import fusion
-from fusion import GridSpec, Landmarks
+from fusion import GridSpec, Landmarks, SonarScan
 
 from . import _gl
 from ._gl import GLUnavailableError
@@ -496,6 +496,16 @@ class OfficeNavEnv(gym.Env):
     def world(self) -> World | None:
         """The current :class:`sim.World` (None before the first reset or after close)."""
         return self._world
+
+    @property
+    def control_dt(self) -> float:
+        """Simulated seconds each action is held for."""
+        return self._control_dt
+
+    @property
+    def last_scan(self) -> SonarScan | None:
+        """The sonar scan of the latest step (``fusion.SonarScan``; None before the first reset)."""
+        return self._scan
 
     @property
     def mapper(self) -> fusion.Mapper | None:

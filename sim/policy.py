@@ -55,6 +55,17 @@ class PotentialFieldPolicy:
     descent that escaped a local minimum zig-zags. The path it follows is
     set on ``env.unwrapped.planned_path`` for ``render()``.
 
+    Under the map, a sonar guard (in the spirit of nav2's collision monitor)
+    checks every command against the latest scan: each echo taken as the
+    whole arc of its cone, the chassis footprint (``World.robot_footprint``)
+    swept along the command for ``guard_horizon`` seconds. A command that
+    would end nearer an echo than ``guard_margin`` (and nearer than the robot
+    stands now) becomes a turn in place (either way) or a short back-off,
+    and the policy replans on the next step. Pure pursuit cuts corners, and
+    the ``"astar_tight"`` paths pass door jambs closely: without the guard
+    the robot clipped a jamb or a pillar in 3 of 30 random office tasks
+    with the Bayes map (``stats["guard"]`` counts the steps it acted on).
+
     Parameters
     ----------
     env : gymnasium.Env
@@ -71,6 +82,11 @@ class PotentialFieldPolicy:
     tight_factor : float, default 0.75
         Inflation (robot radius) factor of the ``"astar_tight"`` fallback, in
         (0, 1]; 1 turns that fallback off.
+    guard_margin : float or None, default 0.03
+        The sonar guard (below) keeps the chassis this far from the latest
+        echoes, metres; None turns the guard off.
+    guard_horizon : float, default 0.3
+        Seconds of a command the guard sweeps the chassis footprint along.
 
     Examples
     --------
@@ -90,6 +106,8 @@ class PotentialFieldPolicy:
         follower_config: planner.FollowerConfig | None = None,
         lookahead: float = 2.0,
         tight_factor: float = 0.75,
+        guard_margin: float | None = 0.03,
+        guard_horizon: float = 0.3,
     ) -> None:
         base = env.unwrapped
         for attr in ("current_map", "map_spec", "pose", "goal", "speed_limits", "episode",
@@ -116,14 +134,22 @@ class PotentialFieldPolicy:
         if not (math.isfinite(tight_factor) and 0.0 < tight_factor <= 1.0):
             raise ValueError(f"tight_factor must be in (0, 1], got {tight_factor!r}")
         self.tight_factor = float(tight_factor)
+        if guard_margin is not None and not (math.isfinite(guard_margin) and guard_margin >= 0):
+            raise ValueError(f"guard_margin must be >= 0 or None, got {guard_margin!r}")
+        if not (math.isfinite(guard_horizon) and guard_horizon > 0):
+            raise ValueError(f"guard_horizon must be > 0, got {guard_horizon!r}")
+        self.guard_margin = None if guard_margin is None else float(guard_margin)
+        self.guard_horizon = float(guard_horizon)
+        self._footprint: tuple[float, float, float, float] | None = None
         self._episode = -1
         self._since_plan = 0
         self._follower: planner.PathFollower | None = None
         self._path: np.ndarray | None = None
         #: How the current path was made: "plan", "astar_tight", "frontier" or "none".
         self.source = "none"
-        #: Counters over the policy's life: plans made by each method, failures.
-        self.stats = {"plan": 0, "astar_tight": 0, "frontier": 0, "none": 0}
+        #: Counters over the policy's life: plans made by each method, failures,
+        #: and "guard": steps on which the sonar guard changed the command.
+        self.stats = {"plan": 0, "astar_tight": 0, "frontier": 0, "none": 0, "guard": 0}
 
     @property
     def path(self) -> np.ndarray | None:
@@ -144,6 +170,8 @@ class PotentialFieldPolicy:
         if env.episode != self._episode:
             self._episode = env.episode
             self.reset()
+        if self._footprint is None and env.world is not None:
+            self._footprint = env.world.robot_footprint
         pose = env.pose()
         self._since_plan += 1
         if (
@@ -153,10 +181,16 @@ class PotentialFieldPolicy:
             or self._follower.reached
         ):
             self._replan(pose)
-        if self._follower is None:
-            return self._turn_toward_goal(pose)
-        v, omega = self._follower.command(pose)
         v_max, w_max = env.speed_limits
+        if self._follower is None:
+            v, omega = 0.0, w_max
+        else:
+            v, omega = self._follower.command(pose)
+        guarded = self._guard(pose, v, omega)
+        if guarded is not None:
+            v, omega = guarded
+            self.stats["guard"] += 1
+            self._since_plan = self.replan_every  # the map has the close echo now: replan
         return np.clip(np.array([v / v_max, omega / w_max], dtype=np.float32), -1.0, 1.0)
 
     # ------------------------------------------------------------ internals
@@ -271,10 +305,119 @@ class PotentialFieldPolicy:
         need = self.tight_factor * float(self.config.field.robot_radius)
         return bool(np.any(clearance[rows[inside], cols[inside]] < need))
 
-    def _turn_toward_goal(self, pose: np.ndarray) -> np.ndarray:
-        # Turn one way only: alternating toward the goal bearing would sweep
-        # the same narrow sector over and over.
-        return np.array([0.0, 1.0], dtype=np.float32)
+    def _echo_points(self) -> np.ndarray | None:
+        """World (x, y) of the latest scan's echoes, sampled across each cone's arc."""
+        scan = self.env.last_scan
+        if scan is None:
+            return None
+        r = np.asarray(scan.ranges, dtype=np.float64)
+        ok = ~np.asarray(scan.no_echo, bool) & np.isfinite(r) & (r >= scan.min_range)
+        if not ok.any():
+            return None
+        poses = np.asarray(scan.poses, dtype=np.float64)[ok]
+        # The echo lies somewhere on the cone's arc at range r: take the arc.
+        spread = np.linspace(-0.5, 0.5, 5) * float(scan.aperture)
+        ang = poses[:, 2:3] + spread[None, :]
+        x = poses[:, 0:1] + r[ok, None] * np.cos(ang)
+        y = poses[:, 1:2] + r[ok, None] * np.sin(ang)
+        return np.stack([x.ravel(), y.ravel()], axis=1)
+
+    def _map_points(self, pose) -> np.ndarray | None:
+        """World (x, y) of the cells the current map calls occupied, within 1 m of the robot.
+
+        Cells the footprint already covers are left out: the robot stands
+        there, so they are sonar blur (as in :meth:`_planning_map`).
+        """
+        env = self.env
+        spec = env.map_spec
+        if spec is None:
+            return None
+        grid = env.current_map()
+        (r0, r1), (c0, c1) = spec.world_to_cell(
+            np.array([pose[0] - 1.0, pose[0] + 1.0]), np.array([pose[1] - 1.0, pose[1] + 1.0]),
+            check=False)
+        rows, cols = grid.shape
+        r0, c0 = max(int(r0), 0), max(int(c0), 0)
+        r1, c1 = min(int(r1) + 1, rows), min(int(c1) + 1, cols)
+        if r0 >= r1 or c0 >= c1:
+            return None
+        rr, cc = np.nonzero(grid[r0:r1, c0:c1] >= float(self.config.field.obstacle_threshold))
+        if rr.size == 0:
+            return None
+        xs, ys = spec.cell_to_world(rr + r0, cc + c0)
+        pts = np.stack([xs, ys], axis=1)
+        keep = self._distances(pts, pose) > 0.5 * spec.resolution
+        return pts[keep] if keep.any() else None
+
+    def _distances(self, pts: np.ndarray, pose) -> np.ndarray:
+        """Distance from each point to the robot's footprint box at ``pose`` (0 inside)."""
+        x0, x1, y0, y1 = self._footprint
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
+        xr, yr = c * dx + s * dy, -s * dx + c * dy
+        ox = np.maximum(np.maximum(x0 - xr, xr - x1), 0.0)
+        oy = np.maximum(np.maximum(y0 - yr, yr - y1), 0.0)
+        return np.hypot(ox, oy)
+
+    def _clearance(self, pts: np.ndarray, pose) -> float:
+        """Smallest distance from the points to the robot's footprint box at ``pose`` (0 inside)."""
+        return float(self._distances(pts, pose).min())
+
+    def _sweep(self, clearance, pose, v: float, omega: float) -> float:
+        """Smallest ``clearance`` over the poses of ``(v, ω)`` held for ``guard_horizon`` s."""
+        x, y, th = (float(q) for q in pose)
+        n = max(2, math.ceil(self.guard_horizon / 0.05))
+        dt = self.guard_horizon / n
+        worst = math.inf
+        for _ in range(n):
+            x += v * math.cos(th) * dt
+            y += v * math.sin(th) * dt
+            th += omega * dt
+            worst = min(worst, clearance((x, y, th)))
+        return worst
+
+    def _guard(self, pose, v: float, omega: float) -> tuple[float, float] | None:
+        """Replace a command that would bring the chassis within ``guard_margin`` of an echo.
+
+        A last line of defence under the map: the sonar's latest echoes (each
+        taken as the whole arc of its cone) against the chassis footprint
+        (``World.robot_footprint``) swept along the command for
+        ``guard_horizon`` seconds. A command that ends nearer an echo than
+        ``guard_margin`` and nearer than the robot stands now is replaced by
+        the first safe one of: turning in place the way commanded, creeping
+        straight ahead, turning the other way, backing off; ``(0, 0)`` when
+        none is. Returns None when the command stands.
+        """
+        if self.guard_margin is None or self._footprint is None:
+            return None
+        # Echo arcs, and the mapped obstacles nearby (the sonar is blind within
+        # its minimum range, e.g. to a door jamb at the chassis' corner); a
+        # mapped cell's surface may lie half a cell nearer than its centre.
+        echoes = self._echo_points()
+        cells = self._map_points(pose)
+        if echoes is None and cells is None:
+            return None
+        half = 0.5 * self.env.map_spec.resolution
+        sets = [(p, 0.0) for p in (echoes,) if p is not None]
+        sets += [(p, half) for p in (cells,) if p is not None]
+
+        def clearance(q) -> float:
+            return min(self._clearance(p, q) - off for p, off in sets)
+
+        now = clearance(pose)
+        def unsafe(cmd) -> bool:
+            after = self._sweep(clearance, pose, *cmd)
+            return after < self.guard_margin and after < now - 1e-6
+
+        if not unsafe((v, omega)):
+            return None
+        v_max, w_max = self.env.speed_limits
+        turn = math.copysign(max(abs(omega), 0.5 * w_max), omega if omega != 0 else 1.0)
+        creep = 0.25 * v_max
+        for cmd in ((0.0, turn), (creep, 0.0), (0.0, -turn), (-creep, 0.0)):
+            if not unsafe(cmd):
+                return cmd
+        return 0.0, 0.0
 
 
 def _nearest_reachable(free: np.ndarray, spec, start, goal) -> tuple[float, float] | None:

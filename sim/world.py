@@ -14,6 +14,7 @@ frame (x right, y down, z forward). See docs/world.md.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import warnings
@@ -782,6 +783,28 @@ class World:
         self.data.ctrl[self._act] = np.clip(wheels, -self._ctrl_max, self._ctrl_max)
         nstep = max(1, round(duration / self.model.opt.timestep))
         mujoco.mj_step(self.model, self.data, nstep)
+
+    @functools.cached_property
+    def robot_footprint(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)``: the robot's collision geoms in its own frame, metres.
+
+        The xy bounding box of every robot geom that can touch the scene (the
+        chassis, wheels and caster; not the visual-only geoms), in the robot
+        frame (x forward, y left). Safety checks such as the autopilot's use it.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        R0, p0 = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
+        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+        pts = []
+        for g in np.flatnonzero(self._robot_geom & ((m.geom_contype | m.geom_conaffinity) != 0)):
+            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+            corners = centre + signs * half
+            world = d.geom_xpos[g] + corners @ d.geom_xmat[g].reshape(3, 3).T
+            pts.append((world - p0) @ R0)
+        xy = np.concatenate(pts)[:, :2]
+        return (float(xy[:, 0].min()), float(xy[:, 0].max()),
+                float(xy[:, 1].min()), float(xy[:, 1].max()))
 
     def pose(self) -> np.ndarray:
         """Return the true robot pose (x, y, θ) of the wheel-axle midpoint, θ in (−π, π]."""

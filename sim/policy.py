@@ -31,10 +31,11 @@ class PotentialFieldPolicy:
     occupied, or when the follower reports the
     end of a path that does not reach the goal, it plans from the robot's
     pose to the goal on ``env.unwrapped.current_map()``. Each step of the
-    chain below is needed by the end-to-end test (``tests/env/
-    test_autopilot.py``: without any one of them the office's default goal is
-    missed or the robot collides), and ``stats`` counts how often each made
-    the path:
+    chain below earns its place on 30 random office tasks (docs/env.md: with
+    all of them 28/30 (Bayes) and 27/30 (DS) reach the goal; without the
+    tight A* 22 and 20, without the frontier 17 and 24, without marking the
+    robot's footprint free 26 and 26), and ``stats`` counts how often each
+    made the path:
 
     1. ``"plan"``: :func:`planner.plan` (potential field, eqs. 13–16, random
        walks and the navigation-function fallback), which finds a route

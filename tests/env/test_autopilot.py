@@ -26,8 +26,9 @@ def _drive(env, policy, start, goal, seed):
 
 # The full pipeline: SIFT on (stereo every 5th step) for both methods. With
 # T_o = 0.6 in place of fusion.Mapper's default 0.9, the Bayes fused map
-# shuts the office's doorways (see docs/env.md, Known limits). Every fallback
-# of the policy is needed for these two runs (checked by disabling each).
+# shuts the office's doorways (see docs/env.md, Known limits). The Bayes run
+# needs the policy's frontier fallback (checked by disabling it); the other
+# fallbacks earn their place on random tasks (docs/env.md).
 @pytest.mark.slow
 @pytest.mark.gl
 @pytest.mark.parametrize(("fusion_method", "use_sift"), [("bayes", True), ("ds", True)])

@@ -1,0 +1,101 @@
+"""How often the autopilot reaches the goal on random office tasks, and what its parts buy.
+
+Runs ``sim.PotentialFieldPolicy`` on ``sonarsift/OfficeNav-v0`` tasks drawn by
+``reset(seed=k)``, k = 0 … n−1 (SIFT on, stereo every 3 steps, at most 500
+steps), for both fusion methods, with the full policy and with one part taken
+out at a time:
+
+* ``full``: the default policy;
+* ``no_guard``: ``guard_margin=None`` (no sonar guard);
+* ``no_tight``: ``tight_factor=1`` (no A* on the tighter inflation);
+* ``no_frontier``: no A* to the reachable cell nearest the goal;
+* ``no_free``: the robot's own footprint not marked free before planning.
+
+Each row: variant, fusion method, reached / collided / timed out, and the
+seeds that did not reach the goal. The tables in docs/env.md come from here.
+
+Run ``python -m benchmarks.study_autopilot`` (about 3 minutes per variant on 2
+cores with 30 tasks; ``--variants full no_guard``, ``--tasks 10``,
+``--guard-margin 0.05``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+VARIANTS = ("full", "no_guard", "no_tight", "no_frontier", "no_free")
+
+
+def _episode(job: tuple[str, str, int, float | None]) -> tuple[str, str, int, bool, bool]:
+    import gymnasium as gym
+
+    import sim
+    import sim.policy as sp
+
+    variant, fusion, seed, margin = job
+    kwargs = {} if margin is None else {"guard_margin": margin}
+    if variant == "no_guard":
+        kwargs["guard_margin"] = None
+    elif variant == "no_tight":
+        kwargs["tight_factor"] = 1.0
+    elif variant == "no_frontier":
+        sp._nearest_reachable = lambda *a, **k: None  # this worker process only
+    elif variant == "no_free":
+        sp.PotentialFieldPolicy._planning_map = (
+            lambda self, start, goal: np.array(self.env.current_map(), np.float32, copy=True))
+    env = gym.make("sonarsift/OfficeNav-v0", fusion=fusion, use_sift=True, stereo_every=3)
+    try:
+        policy = sim.PotentialFieldPolicy(env, **kwargs)
+        obs, info = env.reset(seed=seed)
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    return variant, fusion, seed, bool(info["success"]), bool(info["collision"])
+
+
+def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
+        guard_margin: float | None = None) -> list[dict]:
+    """One row per (variant, fusion method); see the module docstring.
+
+    ``guard_margin`` overrides the policy's default margin (not for ``no_guard``).
+    """
+    jobs = [(v, f, k, guard_margin) for v in variants for f in ("bayes", "ds")
+            for k in range(tasks)]
+    # Workers are started fresh (forkserver): each patches the policy for its
+    # own variant only, and a fork after rendering would inherit GL state.
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"),
+                             max_tasks_per_child=1) as ex:
+        results = list(ex.map(_episode, jobs))
+    rows = []
+    for v in variants:
+        for f in ("bayes", "ds"):
+            rs = [r for r in results if r[0] == v and r[1] == f]
+            rows.append(dict(
+                variant=v, fusion=f, tasks=len(rs),
+                reached=sum(r[3] for r in rs), collided=sum(r[4] for r in rs),
+                timed_out=sum(not r[3] and not r[4] for r in rs),
+                failed_seeds=[r[2] for r in rs if not r[3]],
+            ))
+    return rows
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    ap.add_argument("--tasks", type=int, default=30)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--guard-margin", type=float, default=None,
+                    help="the sonar guard's margin, metres (default: the policy's)")
+    a = ap.parse_args()
+    print(f"{'variant':<12} {'fusion':<6} {'reached':>8} {'collided':>9} {'timed out':>10}  "
+          "failed seeds")
+    for r in run(a.variants, a.tasks, a.workers, a.guard_margin):
+        print(f"{r['variant']:<12} {r['fusion']:<6} {r['reached']:>5}/{r['tasks']:<2} "
+              f"{r['collided']:>9} {r['timed_out']:>10}  {r['failed_seeds']}")

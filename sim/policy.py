@@ -378,12 +378,13 @@ class PotentialFieldPolicy:
         return worst
 
     def _guard(self, pose, v: float, omega: float) -> tuple[float, float] | None:
-        """Replace a command that would bring the chassis within ``guard_margin`` of an echo.
+        """Replace a command that would bring the chassis within ``guard_margin`` of an obstacle.
 
-        A last line of defence under the map: the sonar's latest echoes (each
-        taken as the whole arc of its cone) against the chassis footprint
+        A last line of defence under the planner: the sonar's latest echoes
+        (each taken as the whole arc of its cone) and the mapped obstacles
+        within 1 m (:meth:`_map_points`) against the chassis footprint
         (``World.robot_footprint``) swept along the command for
-        ``guard_horizon`` seconds. A command that ends nearer an echo than
+        ``guard_horizon`` seconds. A command that ends nearer one than
         ``guard_margin`` and nearer than the robot stands now is replaced by
         the first safe one of: turning in place the way commanded, creeping
         straight ahead, turning the other way, backing off; ``(0, 0)`` when
@@ -406,6 +407,7 @@ class PotentialFieldPolicy:
             return min(self._clearance(p, q) - off for p, off in sets)
 
         now = clearance(pose)
+
         def unsafe(cmd) -> bool:
             after = self._sweep(clearance, pose, *cmd)
             return after < self.guard_margin and after < now - 1e-6

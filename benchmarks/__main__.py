@@ -1,7 +1,7 @@
-"""``python -m benchmarks``: the same as the ``sonarsift`` command."""
+"""``python -m sonarsift.benchmarks``: every speed benchmark, one table (``sonarsift perf``)."""
 
 import sys
 
-from .cli import main
+from .perf import perf
 
-sys.exit(main())
+perf(quick="--quick" in sys.argv[1:])

@@ -28,7 +28,7 @@ def median_time(fn: Callable[[], object], repeats: int, *, warmup: bool = False,
 
 
 def main(run: Callable[..., list[dict]]) -> None:
-    """``python -m benchmarks.bench_<part> [--quick]``: run and print the rows as one table."""
+    """``python -m sonarsift.benchmarks.bench_<part> [--quick]``: print the rows as one table."""
     from .perf import format_table
 
     print(format_table(run(quick="--quick" in sys.argv[1:])))

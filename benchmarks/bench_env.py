@@ -18,7 +18,7 @@ rendering). Actions are a fixed seeded random walk; episodes that terminate
 are reset (the reset is outside the timed part only for job 1's warm-up; a
 reset inside a timed run is counted, as a user would see it).
 
-Run ``python -m benchmarks.bench_env`` (add ``--quick`` for a short run).
+Run ``python -m sonarsift.benchmarks.bench_env`` (add ``--quick`` for a short run).
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import sim
-from benchmarks._timing import main
+from .. import sim
+from ._timing import main
 
 CAMERA = {"camera_width": 320, "camera_height": 240}
 

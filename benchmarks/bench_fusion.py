@@ -25,9 +25,9 @@ import math
 
 import numpy as np
 
-from benchmarks._timing import main, median_time
-from fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, ds_combine
-from fusion.sonar import _beam_bbox, apply_scan, sonar_evidence_dense
+from ..fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, ds_combine
+from ..fusion.sonar import _beam_bbox, apply_scan, sonar_evidence_dense
+from ._timing import main, median_time
 
 SPEC = GridSpec(origin=(-10.0, -10.0), resolution=0.05, shape=(400, 400))
 MODEL = SonarModel(aperture=math.radians(25.0), max_range=5.0)

@@ -25,7 +25,7 @@ The routes are ones the plain descent completes (no escapes), so both
 planners do the same job. A last row times the office with a route across
 walls that needs escapes (no reference: the teaching code has none).
 
-Run: ``python -m benchmarks.bench_planner [--quick]``.
+Run: ``python -m sonarsift.benchmarks.bench_planner [--quick]``.
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ import time
 
 import numpy as np
 
-from benchmarks._timing import main, median_time
-from fusion import GridSpec
-from planner import FieldConfig, PlannerConfig, PotentialField, plan
+from ..fusion import GridSpec
+from ..planner import FieldConfig, PlannerConfig, PotentialField, plan
+from ._timing import main, median_time
 
 _PILLARS = ((0.2, 0.3), (0.45, 0.55), (0.7, 0.6), (0.35, 0.75), (0.6, 0.3), (0.8, 0.85))
 

@@ -17,7 +17,7 @@ triangulation cost little next to SIFT itself. The matcher row compares
 ``fusion.stereo``'s BLAS ratio-test matcher with the ``cv2.BFMatcher``
 ``knnMatch(k=2)`` loop it replaced, and checks that the matches are the same.
 
-Run ``python -m benchmarks.bench_stereo`` (``--quick`` for fewer repeats).
+Run ``python -m sonarsift.benchmarks.bench_stereo`` (``--quick`` for fewer repeats).
 OpenCV's thread count is left at its default and printed.
 """
 
@@ -28,9 +28,9 @@ import time
 import cv2
 import numpy as np
 
-from benchmarks._timing import main
-from fusion import GridSpec, StereoConfig, detect_landmarks, landmark_evidence
-from fusion.stereo import _ratio_matches, _sift
+from ..fusion import GridSpec, StereoConfig, detect_landmarks, landmark_evidence
+from ..fusion.stereo import _ratio_matches, _sift
+from ._timing import main
 
 H, W = 240, 320
 FX = FY = 277.0  # 320x240 with a 47° vertical field of view
@@ -111,7 +111,7 @@ def office_frames(n: int = 12) -> list:
     next waypoint: the views the survey and the env actually feed SIFT.
     Returns an empty list if no GL context can be made (the row is skipped).
     """
-    import sim
+    from .. import sim
 
     try:
         world = sim.make_world("office", config=sim.WorldConfig(camera_width=W, camera_height=H))

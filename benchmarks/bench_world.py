@@ -14,9 +14,9 @@ import sys
 import mujoco
 import numpy as np
 
-import sim
-from benchmarks._timing import main, median_time
-from sim import make_world
+from .. import sim
+from ..sim import make_world
+from ._timing import main, median_time
 
 
 def run(quick: bool = False) -> list[dict]:

@@ -51,7 +51,7 @@ def format_table(rows: Sequence[dict]) -> str:
 def _run_isolated(name: str, quick: bool, timeout: float) -> list[dict]:
     """Run one module's ``run(quick)`` in a fresh interpreter, so a hang or a crash stays there."""
     code = ("import json, sys, importlib\n"
-            f"m = importlib.import_module('benchmarks.{name}')\n"
+            f"m = importlib.import_module('sonarsift.benchmarks.{name}')\n"
             f"rows = m.run(quick={bool(quick)})\n"
             "sys.stdout.write('\\n@@ROWS@@' + json.dumps(rows, default=float))\n")
     try:
@@ -61,7 +61,7 @@ def _run_isolated(name: str, quick: bool, timeout: float) -> list[dict]:
         raise TimeoutError(f"no result within {timeout:.0f} s") from None
     if res.returncode != 0 or "@@ROWS@@" not in res.stdout:
         tail = (res.stderr.strip().splitlines() or [f"exit status {res.returncode}"])[-1]
-        if "ModuleNotFoundError" in res.stderr and f"benchmarks.{name}" in res.stderr:
+        if "ModuleNotFoundError" in res.stderr and f"sonarsift.benchmarks.{name}" in res.stderr:
             raise ImportError(tail)
         raise RuntimeError(tail)
     return json.loads(res.stdout.rsplit("@@ROWS@@", 1)[1])
@@ -103,7 +103,7 @@ def perf(*, quick: bool = False, only: Sequence[str] | None = None,
             if isolate:
                 got = _run_isolated(name, quick, timeout)
             else:
-                mod = importlib.import_module(f"benchmarks.{name}")
+                mod = importlib.import_module(f"sonarsift.benchmarks.{name}")
                 if not callable(getattr(mod, "run", None)):
                     notes.append(f"{name}: has no run(quick) function")
                     continue

@@ -14,7 +14,7 @@ out at a time:
 Each row: variant, fusion method, reached / collided / timed out, and the
 seeds that did not reach the goal. The tables in docs/env.md come from here.
 
-Run ``python -m benchmarks.study_autopilot`` (about 3 minutes per variant on 2
+Run ``python -m sonarsift.benchmarks.study_autopilot`` (about 3 minutes per variant on 2
 cores with 30 tasks; ``--variants full no_guard``, ``--tasks 10``,
 ``--guard-margin 0.05``).
 """
@@ -33,8 +33,8 @@ VARIANTS = ("full", "no_guard", "no_tight", "no_frontier", "no_free")
 def _episode(job: tuple[str, str, int, float | None]) -> tuple[str, str, int, bool, bool]:
     import gymnasium as gym
 
-    import sim
-    import sim.policy as sp
+    from .. import sim
+    from ..sim import policy as sp
 
     variant, fusion, seed, margin = job
     kwargs = {} if margin is None else {"guard_margin": margin}

@@ -6,7 +6,7 @@ maps the sonar scans into a Bayes grid at 5 cm with the two no-echo rules of
 weight; "skip": ignore the reading) and scores each map against the ground
 truth over its observed cells.
 
-Run: ``python -m benchmarks.study_no_echo`` (about 20 s).
+Run: ``python -m sonarsift.benchmarks.study_no_echo`` (about 20 s).
 """
 
 from __future__ import annotations
@@ -17,8 +17,7 @@ import numpy as np
 
 
 def _survey(noise: bool, resolution: float):
-    import planner
-    import sim
+    from .. import planner, sim
 
     cfg = sim.WorldConfig(
         range_sigma_rel=0.01 if noise else 0.0,
@@ -39,7 +38,7 @@ def _survey(noise: bool, resolution: float):
 
 def run(resolution: float = 0.05) -> list[dict]:
     """Rows of (noise, rule, Brier, AUC, balanced accuracy, TPR, TNR, share of readings lost)."""
-    import fusion
+    from .. import fusion
 
     rows = []
     for noise in (False, True):

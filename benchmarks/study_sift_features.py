@@ -13,7 +13,7 @@ Brier score, AUC, occupied IoU and coverage (share of the free space seen).
 The time is measured in this run on this machine; everything else depends
 only on the frames, so it is the same on any machine.
 
-Run ``python -m benchmarks.study_sift_features`` (about two minutes with the
+Run ``python -m sonarsift.benchmarks.study_sift_features`` (about two minutes with the
 default office plus 3 generated offices; ``--scenes 0`` for the office only).
 """
 
@@ -28,7 +28,7 @@ CAPS = (200, 300, 400, 500, 800, 0)
 
 
 def _record(scene: str, layout_seed: int | None):
-    from benchmarks.survey import PRESETS, make_survey_world, run_survey
+    from ..experiment.survey import PRESETS, make_survey_world, run_survey
 
     pre = PRESETS["fast"]
     world = make_survey_world(scene, seed=0, layout_seed=layout_seed, preset=pre)
@@ -41,8 +41,8 @@ def _record(scene: str, layout_seed: int | None):
 
 def run(n_generated: int = 3, caps=CAPS) -> list[dict]:
     """One row per (scene, cap); see the module docstring."""
-    import fusion
-    from benchmarks.survey import sonar_model_for
+    from .. import fusion
+    from ..experiment.survey import sonar_model_for
 
     rows = []
     scenes = [("office", None)] + [("random", k) for k in range(n_generated)]

@@ -22,21 +22,20 @@ files are opened with ``allow_pickle=False`` and object arrays are refused.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import tempfile
 import zipfile
 import zlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 import yaml
 
+from .atomic import atomic_file, atomic_write_many
 from .types import GridSpec, Landmarks, SonarScan, StereoFrame
 
 __all__ = [
@@ -56,52 +55,14 @@ __all__ = [
 ]
 
 # --------------------------------------------------------------------------- #
-# Atomic writes
+# Atomic npz writes (fusion.atomic)
 # --------------------------------------------------------------------------- #
-
-# mkstemp creates files readable by the owner only; the finished file should
-# get the permissions an ordinary open() would give it (0o666 minus umask).
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-_FILE_MODE = 0o666 & ~_UMASK
-
-
-def _check_folder(path: Path) -> None:
-    folder = path.parent
-    if not folder.is_dir():
-        raise ValueError(f"cannot write {path}: folder {folder} does not exist")
-
-
-def _temp_in(folder: Path, name: str) -> tuple[int, Path]:
-    # The temporary file lives in the destination folder so os.replace is a
-    # rename within one file system (atomic), never a copy.
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-    return fd, Path(tmp)
-
-
-@contextlib.contextmanager
-def _atomic_file(path: Path) -> Iterator[IO[bytes]]:
-    """Yield a binary file that replaces ``path`` only if the block succeeds."""
-    _check_folder(path)
-    fd, tmp = _temp_in(path.parent, path.name)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-
 
 def _write_npz_atomic(path: Path, arrays: Mapping[str, np.ndarray], *, compress: bool) -> None:
     for name, arr in arrays.items():
         if arr.dtype.hasobject:
             raise ValueError(f"array {name!r} has dtype object: not saveable without pickle")
-    with _atomic_file(path) as fh:
+    with atomic_file(path) as fh:
         # A file object (not a name) so numpy does not append ".npz" to the
         # temporary file's name.
         (np.savez_compressed if compress else np.savez)(fh, **arrays)
@@ -404,7 +365,6 @@ def export_nav2(
     img = np.ascontiguousarray(np.flipud(img).astype(np.uint8))
 
     pgm_path, yaml_path = _stem_paths(stem)
-    _check_folder(pgm_path)
     rows, cols = img.shape
     header = f"P5\n{cols} {rows}\n255\n".encode("ascii")
     doc = {
@@ -418,37 +378,8 @@ def export_nav2(
         "free_thresh": float(yaml_t_f),
     }
     text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
-    _write_pair(pgm_path, header + img.tobytes(), yaml_path, text.encode("utf-8"))
+    atomic_write_many([(pgm_path, header + img.tobytes()), (yaml_path, text.encode("utf-8"))])
     return pgm_path, yaml_path
-
-
-def _write_pair(path_a: Path, data_a: bytes, path_b: Path, data_b: bytes) -> None:
-    """Write two files so that an error leaves neither a temporary file nor half a pair."""
-    temps: list[Path] = []
-    existed_a = path_a.exists()
-    try:
-        for path, data in ((path_a, data_a), (path_b, data_b)):
-            fd, tmp = _temp_in(path.parent, path.name)
-            temps.append(tmp)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, _FILE_MODE)
-        os.replace(temps[0], path_a)
-        try:
-            os.replace(temps[1], path_b)
-        except BaseException:
-            # The image went in but its YAML did not: take a new image back out
-            # rather than leave an image without (or with a stale) YAML.
-            if not existed_a:
-                with contextlib.suppress(FileNotFoundError):
-                    path_a.unlink()
-            raise
-    finally:
-        for tmp in temps:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
 
 
 def _pgm_tokens(data: bytes, pos: int, count: int) -> tuple[list[int], int]:

@@ -6,8 +6,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt, label
 from scipy.sparse.csgraph import dijkstra
 
-from fusion.types import GridSpec
-
+from ..fusion.types import GridSpec
 from .field import _check_point, _sweep_margin
 from .grid import grid_graph
 

@@ -36,8 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from fusion.types import GridSpec
-
+from ..fusion.types import GridSpec
 from .field import FieldConfig, PotentialField, _check_point
 from .grid import navigation_function
 

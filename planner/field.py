@@ -24,7 +24,7 @@ import numpy as np
 from scipy.ndimage import binary_erosion, distance_transform_edt
 from scipy.spatial import cKDTree
 
-from fusion.types import GridSpec
+from ..fusion.types import GridSpec
 
 __all__ = ["FieldConfig", "PotentialField"]
 

@@ -19,9 +19,8 @@ import math
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
-from fusion.sonar import cached_njit
-from fusion.types import GridSpec
-
+from ..fusion.sonar import cached_njit
+from ..fusion.types import GridSpec
 from .field import FieldConfig, PotentialField, _check_point
 
 __all__ = ["astar", "astar_length", "grid_graph", "navigation_function"]

@@ -16,8 +16,7 @@ import numpy as np
 from scipy.ndimage import binary_erosion
 from scipy.spatial import cKDTree
 
-from fusion.types import GridSpec
-
+from ..fusion.types import GridSpec
 from .field import FieldConfig, as_map
 from .grid import astar_length, path_length
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["GLUnavailableError", "check_gl", "configure_gl"]
+__all__ = ["GLUnavailableError", "check_gl", "check_not_forked", "configure_gl"]
 
 #: Backends tried, in order, when neither MUJOCO_GL nor a display is set.
 HEADLESS_BACKENDS = ("egl", "osmesa")
@@ -22,6 +22,10 @@ INSTALL_HINT = (
     "install the Mesa EGL packages (apt-get install libegl1 libgl1-mesa-dri) "
     "or OSMesa (apt-get install libosmesa6), or set MUJOCO_GL to a working backend"
 )
+
+
+#: The shared library behind each headless backend.
+_LIBRARY = {"egl": "EGL", "osmesa": "OSMesa"}
 
 
 class GLUnavailableError(RuntimeError):
@@ -67,7 +71,7 @@ def _library_present(backend: str) -> bool:
     """Whether the shared library behind ``backend`` can be found."""
     import ctypes.util
 
-    return ctypes.util.find_library({"egl": "EGL", "osmesa": "OSMesa"}[backend]) is not None
+    return ctypes.util.find_library(_LIBRARY[backend]) is not None
 
 
 def _try_context(backend: str) -> str | None:
@@ -136,11 +140,92 @@ def check_gl() -> str:
         return _checked
     _repair_late_import()
     backend = os.environ.get("MUJOCO_GL", "egl").lower()
-    err = _try_context(backend)
+    if backend in HEADLESS_BACKENDS and not _library_present(backend):
+        # Constructing the context would fail deep in PyOpenGL (and leave a
+        # half-built context whose finaliser prints a trace): say it plainly.
+        err = f"the {_LIBRARY[backend]} library is not installed"
+    else:
+        err = _try_context(backend)
     if err is None:
         _checked = backend
+        _watch_forks()
         return backend
     raise GLUnavailableError(
         f"no OpenGL context for offscreen rendering (MUJOCO_GL={backend}: {err}); "
         f"{INSTALL_HINT}; with OSMesa installed, run with MUJOCO_GL=osmesa"
     )
+
+
+# --------------------------------------------------------------------------- #
+# Fork after GL
+# --------------------------------------------------------------------------- #
+
+#: ``(child pid, parent pid)`` when this process was forked from one that had
+#: already opened an OpenGL context (set by :func:`_note_fork`), else None.
+_GL_FORKED: tuple[int, int] | None = None
+_WATCHING = False
+
+
+def _process_has_gl() -> bool:
+    """Whether this process has initialised OpenGL (an EGL display, or any backend checked)."""
+    egl = sys.modules.get("mujoco.egl")
+    if egl is not None and getattr(egl, "EGL_DISPLAY", None) is not None:
+        return True  # an EGL display, with its driver threads, lives in this process
+    # Other backends (OSMesa, GLFW) keep no module-level handle: a context
+    # made through check_gl (every World renderer is) is the evidence.
+    return _checked is not None
+
+
+def _note_fork() -> None:
+    """``os.register_at_fork`` hook, run in the child: remember an inherited GL state."""
+    global _GL_FORKED
+    if _GL_FORKED is None and _process_has_gl():
+        _GL_FORKED = (os.getpid(), os.getppid())
+
+
+def _watch_forks() -> None:
+    """Once this process holds GL state, make forked children safe or loud.
+
+    Run when the process first makes a GL context (before that there is no GL
+    state a child could inherit, so importing sim changes nothing):
+
+    - an ``os.register_at_fork`` hook marks a forked child, which then raises
+      :class:`GLUnavailableError` on its first render instead of hanging;
+    - if nobody has chosen a multiprocessing start method yet, the default
+      becomes ``forkserver`` (``spawn`` where there is none), so pools and
+      ``AsyncVectorEnv`` started without an explicit ``context`` get workers
+      that can render. A start method chosen by the program is left alone.
+    """
+    global _WATCHING
+    if _WATCHING or not hasattr(os, "register_at_fork"):  # POSIX only
+        return
+    _WATCHING = True
+    os.register_at_fork(after_in_child=_note_fork)
+    import multiprocessing as mp
+
+    if mp.get_start_method(allow_none=True) is None:
+        methods = mp.get_all_start_methods()
+        mp.set_start_method("forkserver" if "forkserver" in methods else "spawn")
+
+
+def check_not_forked() -> None:
+    """Raise instead of hanging when this process inherited its parent's GL state by fork.
+
+    Mesa's EGL (llvmpipe) keeps worker threads behind every display; ``fork``
+    copies the display but not the threads, so the child's first GL call
+    waits for them forever. Nothing in the child can repair that (neither a
+    fresh ``eglInitialize`` nor ``eglTerminate``: both block), so fail loudly.
+
+    Raises
+    ------
+    GLUnavailableError
+        Naming the fix: a ``forkserver`` or ``spawn`` start method.
+    """
+    if _GL_FORKED is not None and _GL_FORKED[0] == os.getpid():
+        raise GLUnavailableError(
+            f"this process (pid {_GL_FORKED[0]}) was forked from pid {_GL_FORKED[1]} after that "
+            "process had opened an OpenGL context; rendering here would hang forever (the GL "
+            "driver's threads do not survive fork). Start the workers with "
+            "gymnasium.vector.AsyncVectorEnv(..., context='forkserver') (or 'spawn'), use "
+            "gymnasium.make_vec (it does), or create the vector env before anything renders"
+        )

@@ -20,15 +20,13 @@ from a dummy env. A process forked *after* its parent opened a GL context
 cannot render at all (the driver's state is copied without its threads, and
 the first GL call blocks forever): such an env raises
 :class:`sim.GLUnavailableError` in ``reset`` instead of hanging
-(:func:`_check_gl_after_fork`).
+(:func:`sonarsift.sim._gl.check_not_forked`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import sys
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -38,11 +36,9 @@ import numpy as np
 from gymnasium import spaces
 from scipy import ndimage
 
-import fusion
-from fusion import GridSpec, Landmarks, SonarScan
-
+from .. import fusion
+from ..fusion import GridSpec, Landmarks, SonarScan
 from . import _gl
-from ._gl import GLUnavailableError
 from .world import World, WorldConfig, make_world
 
 __all__ = ["OfficeNavEnv"]
@@ -63,55 +59,6 @@ RENDER_PX_PER_M = 40.0
 
 _FUSION = ("bayes", "ds")
 _OPTION_KEYS = frozenset({"start", "goal"})
-
-
-#: ``(child pid, parent pid)`` when this process was forked from one that had
-#: already opened an OpenGL context (set by :func:`_note_fork`), else None.
-_GL_FORKED: tuple[int, int] | None = None
-
-
-def _process_has_gl() -> bool:
-    """Whether this process has initialised OpenGL (an EGL display, or any backend checked)."""
-    egl = sys.modules.get("mujoco.egl")
-    if egl is not None and getattr(egl, "EGL_DISPLAY", None) is not None:
-        return True  # an EGL display, with its driver threads, lives in this process
-    # Other backends (OSMesa, GLFW) keep no module-level handle: a context
-    # made through sim._gl.check_gl (every World renderer is) is the evidence.
-    return _gl._checked is not None and os.environ.get("MUJOCO_GL", "egl").lower() != "egl"
-
-
-def _note_fork() -> None:
-    """``os.register_at_fork`` hook, run in the child: remember an inherited GL state."""
-    global _GL_FORKED
-    if _GL_FORKED is None and _process_has_gl():
-        _GL_FORKED = (os.getpid(), os.getppid())
-
-
-if hasattr(os, "register_at_fork"):  # POSIX
-    os.register_at_fork(after_in_child=_note_fork)
-
-
-def _check_gl_after_fork() -> None:
-    """Raise instead of hanging when this process inherited its parent's GL state by fork.
-
-    Mesa's EGL (llvmpipe) keeps worker threads behind every display; ``fork``
-    copies the display but not the threads, so the child's first GL call
-    waits for them forever. Nothing in the child can repair that (neither a
-    fresh ``eglInitialize`` nor ``eglTerminate``: both block), so fail loudly.
-
-    Raises
-    ------
-    sim.GLUnavailableError
-        Naming the fix: a ``forkserver`` or ``spawn`` start method.
-    """
-    if _GL_FORKED is not None and _GL_FORKED[0] == os.getpid():
-        raise GLUnavailableError(
-            f"this process (pid {_GL_FORKED[0]}) was forked from pid {_GL_FORKED[1]} after that "
-            "process had opened an OpenGL context; rendering here would hang forever (the GL "
-            "driver's threads do not survive fork). Start the workers with "
-            "gymnasium.vector.AsyncVectorEnv(..., context='forkserver') (or 'spawn'), or create "
-            "the vector env before anything renders in the parent"
-        )
 
 
 def _wrap(theta: float) -> float:
@@ -394,7 +341,7 @@ class OfficeNavEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: 'start', 'goal'")
         if self._needs_gl:
-            _check_gl_after_fork()  # fail here, not hang in the first render
+            _gl.check_not_forked()  # fail here, not hang in the first render
         world_seed = int(self.np_random.integers(2**31 - 1))
         self._prepare_world(world_seed)
         assert self._world is not None
@@ -759,7 +706,7 @@ class OfficeNavEnv(gym.Env):
 
     def _stereo(self):
         assert self._world is not None
-        _check_gl_after_fork()
+        _gl.check_not_forked()
         return self._world.stereo()
 
     @property

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 from scipy import ndimage
 
-import planner
+from .. import planner
 
 __all__ = ["PotentialFieldPolicy"]
 

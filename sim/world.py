@@ -34,8 +34,7 @@ except (ImportError, AttributeError, RuntimeError) as _exc:  # pragma: no cover 
     ) from _exc
 import numpy as np
 
-from fusion.types import GridSpec, SonarScan, StereoFrame
-
+from ..fusion.types import GridSpec, SonarScan, StereoFrame
 from ._assets import asset_path, assets_dir
 from .config import WorldConfig
 

@@ -8,7 +8,7 @@ import pytest
 
 def run_cli(argv, capsys):
     """Run ``sonarsift`` in-process; return (exit code, stdout, stderr)."""
-    from benchmarks.cli import main
+    from sonarsift.cli import main
 
     try:
         rc = main(argv)
@@ -31,7 +31,7 @@ def snapshot(folder):
 
 def gl_available() -> bool:
     try:
-        from sim._gl import check_gl
+        from sonarsift.sim._gl import check_gl
 
         check_gl()
         return True
@@ -41,7 +41,7 @@ def gl_available() -> bool:
 
 def sim_ready() -> bool:
     try:
-        import sim
+        from sonarsift import sim
 
         return hasattr(sim, "make_world")
     except Exception:

@@ -10,11 +10,11 @@ import types
 import numpy as np
 import pytest
 from _bench_helpers import snapshot
+from sonarsift.benchmarks.perf import perf
 
-from benchmarks.cli import build_parser
-from benchmarks.perf import perf
-from benchmarks.survey import map_for_planning
-from benchmarks.sweep import BENCH_VERSION, summarize
+from sonarsift.cli import build_parser
+from sonarsift.experiment.survey import map_for_planning
+from sonarsift.experiment.sweep import BENCH_VERSION, summarize
 
 SUBCOMMANDS = ("reproduce", "bench", "perf", "record", "map")
 
@@ -28,7 +28,7 @@ def test_help_on_every_subcommand(cli, sub):
 
 
 def test_python_m_benchmarks_is_the_same_command():
-    res = subprocess.run([sys.executable, "-m", "benchmarks", "--help"], capture_output=True,
+    res = subprocess.run([sys.executable, "-m", "sonarsift", "--help"], capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 0
     for sub in SUBCOMMANDS:
@@ -126,17 +126,17 @@ def test_ray_backend_without_ray_is_one_line_error(cli, tmp_path):
 
 
 def test_perf_tolerates_missing_and_failing_modules(monkeypatch):
-    good = types.ModuleType("benchmarks.bench_fake_good")
+    good = types.ModuleType("sonarsift.benchmarks.bench_fake_good")
     good.run = lambda quick=False: [{"what": "thing per call", "value": 2.5, "unit": "ms",
                                      "reference": 250.0, "ratio": 100.0, "target": ">= 100x"}]
-    bad = types.ModuleType("benchmarks.bench_fake_bad")
+    bad = types.ModuleType("sonarsift.benchmarks.bench_fake_bad")
 
     def boom(quick=False):
         raise RuntimeError("no GL here")
 
     bad.run = boom
-    monkeypatch.setitem(sys.modules, "benchmarks.bench_fake_good", good)
-    monkeypatch.setitem(sys.modules, "benchmarks.bench_fake_bad", bad)
+    monkeypatch.setitem(sys.modules, "sonarsift.benchmarks.bench_fake_good", good)
+    monkeypatch.setitem(sys.modules, "sonarsift.benchmarks.bench_fake_bad", bad)
     buf = io.StringIO()
     rows = perf(quick=True, modules=["bench_fake_good", "bench_does_not_exist", "bench_fake_bad"],
                 stream=buf, isolate=False)
@@ -158,7 +158,7 @@ def test_perf_isolated_reports_a_missing_module_in_one_line():
 
 
 def test_map_metrics_on_hand_made_maps():
-    import fusion
+    from sonarsift import fusion
 
     truth = np.zeros((6, 8), bool)
     truth[2:4, 3:6] = True
@@ -228,8 +228,9 @@ def test_summary_with_one_pair_has_no_ci_or_p():
 
 
 def test_parser_builds_without_heavy_imports():
-    code = ("import sys; from benchmarks.cli import build_parser; build_parser(); "
-            "bad = [m for m in ('mujoco', 'sim', 'cv2', 'matplotlib') if m in sys.modules]; "
+    code = ("import sys; from sonarsift.cli import build_parser; build_parser(); "
+            "heavy = ('mujoco', 'sonarsift.sim', 'cv2', 'matplotlib'); "
+            "bad = [m for m in heavy if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr

@@ -13,7 +13,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.gl, needs_world]
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    from benchmarks.record import record
+    from sonarsift.experiment.record import record
 
     d = tmp_path_factory.mktemp("rec")
     path = d / "run.npz"
@@ -22,8 +22,8 @@ def recorded(tmp_path_factory):
 
 
 def test_replay_equals_live_mapping(recorded):
-    import fusion
-    from benchmarks.record import mapper_kwargs_from_settings, spec_from_settings
+    from sonarsift import fusion
+    from sonarsift.experiment.record import mapper_kwargs_from_settings, spec_from_settings
 
     path, survey = recorded
     rec = fusion.load_recording(path)
@@ -47,9 +47,9 @@ def test_map_subcommand_never_imports_mujoco(recorded, tmp_path):
     out = tmp_path / "maps"
     code = (
         "import sys\n"
-        "from benchmarks.cli import main\n"
+        "from sonarsift.cli import main\n"
         f"rc = main(['map', {str(path)!r}, '--out', {str(out)!r}])\n"
-        "bad = [m for m in ('sim', 'mujoco') if m in sys.modules]\n"
+        "bad = [m for m in ('sonarsift.sim', 'mujoco') if m in sys.modules]\n"
         "print('LOADED', bad)\n"
         "sys.exit(rc or (3 if bad else 0))\n"
     )
@@ -60,7 +60,7 @@ def test_map_subcommand_never_imports_mujoco(recorded, tmp_path):
     for name in ("maps.npz", "maps_overview.png", "fig5_bayes_fused.png", "map_info.json",
                  "nav2/bayes_fused.pgm", "nav2/bayes_fused.yaml", "nav2/ds_fused.yaml"):
         assert (out / name).is_file(), name
-    import fusion
+    from sonarsift import fusion
 
     saved = fusion.load_maps(out / "maps.npz")
     np.testing.assert_array_equal(saved.layers["ds_fused"], survey.mapper.maps()["ds_fused"])

@@ -17,7 +17,7 @@ FILES = ("ground_truth.png", "world_overview.png", "fig5_bayes_fused.png", "fig6
 
 @pytest.fixture(scope="module")
 def fast_run(tmp_path_factory):
-    from benchmarks.cli import main
+    from sonarsift.cli import main
 
     out = tmp_path_factory.mktemp("reproduce")
     assert main(["reproduce", "--preset", "fast", "--out", str(out)]) == 0
@@ -47,7 +47,7 @@ def test_metrics_schema_is_complete(fast_run):
         assert 0.0 <= entry["coverage"] <= 1.0
     assert set(m["paths"]) == {"bayes_fused", "ds_fused", "ds_m_o", "ds_m_e", "ds_m_oe"}
     # The planning inflation is a named setting, recorded with the run.
-    from benchmarks.survey import PLAN_ROBOT_RADIUS, get_preset
+    from sonarsift.experiment.survey import PLAN_ROBOT_RADIUS, get_preset
 
     assert m["run"]["plan_robot_radius"] == get_preset("fast").plan_robot_radius
     assert m["run"]["plan_robot_radius"] == PLAN_ROBOT_RADIUS
@@ -61,7 +61,7 @@ def test_metrics_schema_is_complete(fast_run):
 def test_saved_maps_and_nav2_match_the_metrics(fast_run):
     import numpy as np
 
-    import fusion
+    from sonarsift import fusion
 
     out, _ = fast_run
     saved = fusion.load_maps(out / "maps.npz")
@@ -118,8 +118,8 @@ def test_no_echo_rule_reaches_the_sonar_model(tmp_path):
     """
     import numpy as np
 
-    import fusion
-    from benchmarks.cli import main
+    from sonarsift import fusion
+    from sonarsift.cli import main
 
     runs = {}
     for rule in ("free", "skip"):

@@ -21,7 +21,7 @@ def _rows(folder):
 
 
 def _bench(out, *extra):
-    return [sys.executable, "-m", "benchmarks", "bench", "--scenes", "2", "--seeds", "1",
+    return [sys.executable, "-m", "sonarsift", "bench", "--scenes", "2", "--seeds", "1",
             "--preset", "tiny", "--out", str(out), *extra]
 
 

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import sim
+from sonarsift import sim
 
 
 def _drive(env, policy, start, goal, seed):
@@ -69,7 +69,7 @@ class _World:
 
 class _GuardEnv:
     def __init__(self, ranges, angles, occupied=()):
-        from fusion import GridSpec, SonarScan
+        from sonarsift.fusion import GridSpec, SonarScan
 
         n = len(ranges)
         angles = np.asarray(angles, float)

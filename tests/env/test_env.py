@@ -12,8 +12,7 @@ from gymnasium.utils.env_checker import check_env
 from numpy.testing import assert_array_equal
 from scipy import ndimage
 
-import planner
-import sim
+from sonarsift import planner, sim
 
 IDS = ["sonarsift/OfficeNav-v0", "sonarsift/RandomOfficeNav-v0"]
 
@@ -30,7 +29,7 @@ def test_ids_registered_with_time_limit():
     for env_id in IDS:
         spec = gym.spec(env_id)
         assert spec.max_episode_steps == sim._register.MAX_EPISODE_STEPS
-        assert spec.entry_point == "sim.env:OfficeNavEnv"
+        assert spec.entry_point == "sonarsift.sim.env:OfficeNavEnv"
     assert "OfficeNavEnv" in sim.__all__
     assert "PotentialFieldPolicy" in sim.__all__
 

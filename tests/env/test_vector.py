@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import sim
+from sonarsift import sim
 
 STEPS = 20
 
@@ -28,7 +28,7 @@ ASYNC_SCRIPT = textwrap.dedent(
     import multiprocessing as mp
     import gymnasium as gym
     import numpy as np
-    import sim
+    from sonarsift import sim
 
     def make():
         return gym.make("sonarsift/OfficeNav-v0", use_sift=True, stereo_every=1,
@@ -69,7 +69,7 @@ FORK_AFTER_RENDER_SCRIPT = textwrap.dedent(
     import sys
     import gymnasium as gym
     import numpy as np
-    import sim
+    from sonarsift import sim
 
     small = sim.WorldConfig(camera_width=160, camera_height=120)
     with sim.make_world("office", config=small) as world:
@@ -83,7 +83,7 @@ FORK_AFTER_RENDER_SCRIPT = textwrap.dedent(
         return gym.make("sonarsift/OfficeNav-v0", use_sift=False)
 
     # Sonar only needs no GL: forking is fine.
-    envs = gym.vector.AsyncVectorEnv([sonar, sonar])
+    envs = gym.vector.AsyncVectorEnv([sonar, sonar], context="fork")
     envs.reset(seed=[0, 1])
     envs.step(np.zeros((2, 2), np.float32))
     envs.close()
@@ -104,12 +104,22 @@ FORK_AFTER_RENDER_SCRIPT = textwrap.dedent(
 def test_fork_after_parent_rendered_raises_instead_of_hanging():
     # Forked from a process with an EGL display, a worker's first GL call would
     # block forever; the env must say so (and name the fix) in reset().
-    done = subprocess.run([sys.executable, "-c", FORK_AFTER_RENDER_SCRIPT], capture_output=True,
-                          text=True, timeout=120)
+    done = subprocess.run([sys.executable, "-c", FORK_AFTER_RENDER_SCRIPT, "fork"],
+                          capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "RAISED" in done.stdout, done.stdout
     assert "forked" in done.stdout
     assert "context='forkserver'" in done.stdout
+
+
+@pytest.mark.gl
+def test_default_context_after_parent_rendered_just_works():
+    # The parent's first GL context made forkserver the default start method
+    # (nobody had chosen one), so AsyncVectorEnv's default workers can render.
+    done = subprocess.run([sys.executable, "-c", FORK_AFTER_RENDER_SCRIPT],
+                          capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "RENDERED" in done.stdout, done.stdout
 
 
 def _make():

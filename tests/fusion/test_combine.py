@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from fusion import bayes_fuse, belief, ds_combine, pignistic, plausibility, threshold
+from sonarsift.fusion import bayes_fuse, belief, ds_combine, pignistic, plausibility, threshold
 
 VAC = np.array([0.0, 0.0, 1.0], np.float32)
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from fusion import BayesGrid, CellEvidence, DSGrid, GridSpec
+from sonarsift.fusion import BayesGrid, CellEvidence, DSGrid, GridSpec
 
 SPEC = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(4, 5))
 

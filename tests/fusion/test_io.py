@@ -11,9 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-import fusion.io as fio
-from fusion import (
+import sonarsift.fusion.io as fio
+from sonarsift.fusion import (
     GridSpec,
     Landmarks,
     Recording,
@@ -678,9 +677,9 @@ class _LogMapper:
 
 
 def test_replay_event_order(monkeypatch):
-    fake = types.ModuleType("fusion.mapper")
+    fake = types.ModuleType("sonarsift.fusion.mapper")
     fake.Mapper = _LogMapper
-    monkeypatch.setitem(sys.modules, "fusion.mapper", fake)
+    monkeypatch.setitem(sys.modules, "sonarsift.fusion.mapper", fake)
     rec = _recording()
     spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(40, 40))
     m = replay(rec, spec, t_o=0.7)
@@ -700,7 +699,7 @@ def test_replay_event_order(monkeypatch):
 def test_replay_equals_live_mapping(tmp_path):
     if not Path(fio.__file__).with_name("mapper.py").exists():
         pytest.skip("fusion/mapper.py not written yet")
-    from fusion import Mapper
+    from sonarsift.fusion import Mapper
 
     rng = np.random.default_rng(11)
     spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(40, 40))

@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-
-from fusion import (
+from sonarsift.fusion import (
     BayesGrid,
     DSGrid,
     GridSpec,

@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, sonar_evidence
-from fusion.sonar import sonar_evidence_dense
+from sonarsift.fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, sonar_evidence
+from sonarsift.fusion.sonar import sonar_evidence_dense
 
 RES = 0.05
 SPEC = GridSpec(origin=(-4.0, -4.0), resolution=RES, shape=(160, 160))
@@ -210,7 +209,7 @@ def test_read_only_install_and_lazy_compile(tmp_path):
     where numba wants a directory), which works even for root, where
     permission bits would not. The import itself must compile nothing.
     """
-    import fusion
+    from sonarsift import fusion
 
     pkg = tmp_path / "site"
     shutil.copytree(Path(fusion.__file__).parent, pkg / "fusion",

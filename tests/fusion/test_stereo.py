@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from fusion import (
+from sonarsift.fusion import (
     GridSpec,
     Landmarks,
     StereoConfig,
@@ -254,7 +253,7 @@ def _bf_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[set, set]
 def test_ratio_matcher_equals_cv2_bfmatcher(n, m, dim, top, ratio, seed) -> None:
     # Integer-valued float32 descriptors, as SIFT gives; small value ranges
     # (top=3) and few dimensions make ties and exact duplicates common.
-    from fusion.stereo import _ratio_matches
+    from sonarsift.fusion.stereo import _ratio_matches
 
     rng = np.random.default_rng(seed)
     dl = rng.integers(0, top + 1, (n, dim)).astype(np.float32)
@@ -272,7 +271,7 @@ def test_ratio_matcher_equals_cv2_bfmatcher(n, m, dim, top, ratio, seed) -> None
 
 
 def test_ratio_matcher_on_real_sift_descriptors() -> None:
-    from fusion.stereo import _ratio_matches
+    from sonarsift.fusion.stereo import _ratio_matches
 
     rng = np.random.default_rng(5)
     left = texture(rng, H, W)

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from fusion import GridSpec
+from sonarsift.fusion import GridSpec
 
 SPEC = GridSpec(origin=(-2.0, 1.0), resolution=0.25, shape=(8, 12))
 

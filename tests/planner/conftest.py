@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
-
-from fusion import GridSpec
+from sonarsift.fusion import GridSpec
 
 
 @pytest.fixture

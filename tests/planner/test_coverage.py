@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 from planner_helpers import box, brute_clearance
-
-from fusion import GridSpec
-from planner import coverage_waypoints
+from sonarsift.fusion import GridSpec
+from sonarsift.planner import coverage_waypoints
 
 
 def two_rooms():

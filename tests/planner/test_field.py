@@ -3,9 +3,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from planner_helpers import box, brute_clearance
-
-from fusion import GridSpec
-from planner import FieldConfig, PotentialField
+from sonarsift.fusion import GridSpec
+from sonarsift.planner import FieldConfig, PotentialField
 
 
 def test_single_obstacle_matches_closed_form():

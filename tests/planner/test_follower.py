@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from planner import FollowerConfig, PathFollower
+from sonarsift.planner import FollowerConfig, PathFollower
 
 
 def simulate(follower, pose, dt=0.05, t_max=120.0):

@@ -6,9 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse import lil_matrix
 from scipy.sparse.csgraph import dijkstra
-
-from fusion import GridSpec
-from planner import FieldConfig, PotentialField, astar, astar_length, navigation_function
+from sonarsift.fusion import GridSpec
+from sonarsift.planner import FieldConfig, PotentialField, astar, astar_length, navigation_function
 
 NB8 = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
 

@@ -3,10 +3,9 @@ import math
 import numpy as np
 import pytest
 from planner_helpers import brute_clearance
-
-from fusion import GridSpec
-from planner import astar, path_metrics
-from planner.metrics import clearance, densify
+from sonarsift.fusion import GridSpec
+from sonarsift.planner import astar, path_metrics
+from sonarsift.planner.metrics import clearance, densify
 
 
 def test_hand_path_metrics():

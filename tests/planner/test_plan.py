@@ -4,9 +4,8 @@ import time
 import numpy as np
 import pytest
 from planner_helpers import box, brute_clearance
-
-from fusion import GridSpec
-from planner import (
+from sonarsift.fusion import GridSpec
+from sonarsift.planner import (
     FieldConfig,
     PlannerConfig,
     PlanStatus,
@@ -22,7 +21,7 @@ R = 0.25
 
 def assert_clear(path, occ, spec, radius=R):
     """Every path point and the segments between them keep clearance >= radius."""
-    from planner.metrics import densify
+    from sonarsift.planner.metrics import densify
 
     d = densify(path, 0.25 * spec.resolution)
     assert brute_clearance(d, occ, spec).min() >= radius

@@ -14,7 +14,7 @@ from pathlib import Path
 
 # isort: off
 # sim first: it picks the headless GL backend (MUJOCO_GL) before mujoco is imported.
-from sim import layout as L
+from sonarsift.sim import layout as L
 
 import mujoco
 import numpy as np

@@ -6,8 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 from scipy import ndimage
-
-from sim import make_world
+from sonarsift.sim import make_world
 
 #: Radius of the disk the robot (about 0.45 m across) sweeps when it turns in place, metres.
 ROBOT_RADIUS = 0.25

@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
-from sim import GLUnavailableError, WorldConfig, make_world
-from sim._gl import check_gl
+from sonarsift.sim import GLUnavailableError, WorldConfig, make_world
+from sonarsift.sim._gl import check_gl
 
 pytestmark = pytest.mark.gl
 

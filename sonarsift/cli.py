@@ -154,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_reproduce(a) -> int:
-    from .reproduce import reproduce
+    from .experiment.reproduce import reproduce
 
     metrics = reproduce(a.out, scene=a.scene, start=a.start, goal=a.goal, seed=a.seed,
                         preset=a.preset, no_echo=a.no_echo)
@@ -166,7 +166,7 @@ def _cmd_reproduce(a) -> int:
 
 
 def _cmd_bench(a) -> int:
-    from .sweep import bench
+    from .experiment.sweep import bench
 
     res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers, backend=a.backend,
                 address=a.address, preset=a.preset, no_echo=a.no_echo)
@@ -176,7 +176,7 @@ def _cmd_bench(a) -> int:
 
 
 def _cmd_perf(a) -> int:
-    from .perf import perf
+    from .benchmarks.perf import perf
 
     if not a.timeout > 0:
         raise ValueError(f"--timeout must be > 0, got {a.timeout}")
@@ -185,7 +185,7 @@ def _cmd_perf(a) -> int:
 
 
 def _cmd_record(a) -> int:
-    from .record import record
+    from .experiment.record import record
 
     res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
                  images=a.images, no_echo=a.no_echo)
@@ -194,7 +194,7 @@ def _cmd_record(a) -> int:
 
 
 def _cmd_map(a) -> int:
-    from .record import map_recording
+    from .experiment.record import map_recording
 
     if a.resolution is not None and not a.resolution > 0:
         raise ValueError(f"--resolution must be > 0, got {a.resolution}")

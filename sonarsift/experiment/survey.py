@@ -96,7 +96,7 @@ class Preset:
         (``fusion.SonarModel.no_echo``): MODEL.md's default "free" clears the
         cone out to R_max at reduced weight; "skip" ignores the reading, the
         better choice when echoes are lost to specular reflection
-        (``python -m benchmarks.study_no_echo``, docs/benchmarks.md).
+        (``python -m sonarsift.benchmarks.study_no_echo``, docs/benchmarks.md).
     """
 
     name: str
@@ -164,7 +164,7 @@ def get_preset(name: str, *, no_echo: str | None = None) -> Preset:
 
 def _world_config(preset: Preset, seed: int):
     """Build a ``sim.WorldConfig`` for ``preset`` (image size, noise)."""
-    import sim
+    from .. import sim
 
     base = sim.WorldConfig()
     names = {f.name for f in dataclasses.fields(base)}
@@ -216,7 +216,7 @@ def make_survey_world(
     -------
     sim.World
     """
-    import sim
+    from .. import sim
 
     config = _world_config(preset, seed)
     world_seed = layout_seed if (scene == "random" and layout_seed is not None) else seed
@@ -256,7 +256,7 @@ def _connect(truth: np.ndarray, spec, a, b) -> np.ndarray:
     The survey follower cuts corners (pure pursuit), so the route keeps more
     than the robot's radius from walls where the layout allows it.
     """
-    import planner
+    from .. import planner
 
     for radius in (0.45, 0.35, 0.28):
         path = planner.astar(truth, spec, a, b, config=planner.FieldConfig(robot_radius=radius))
@@ -311,7 +311,7 @@ def survey_route(world, truth: np.ndarray, spec, start_xy, preset: Preset) -> np
         route = np.asarray(route, dtype=np.float64).reshape(-1, 2)
         lead = _connect(truth, spec, start_xy, route[0])
         return np.vstack([lead[:-1], route])
-    import planner
+    from .. import planner
 
     wps = np.asarray(
         planner.coverage_waypoints(~truth, spec, (float(start_xy[0]), float(start_xy[1])),
@@ -378,7 +378,7 @@ def sonar_model_for(cfg, no_echo: str = "free"):
     grids) with this run's no-echo rule, so the env and the benchmarks map
     alike.
     """
-    from sim.env import fusion_sonar_model
+    from ..sim.env import fusion_sonar_model
 
     return dataclasses.replace(fusion_sonar_model(cfg), no_echo=no_echo)
 
@@ -444,8 +444,7 @@ def run_survey(
     """
     from tqdm import tqdm
 
-    import fusion
-    import planner
+    from .. import fusion, planner
 
     truth, spec = world.ground_truth(resolution=preset.resolution)
     truth = np.asarray(truth, dtype=bool)
@@ -546,7 +545,7 @@ def map_for_planning(name: str, maps: dict[str, np.ndarray]) -> np.ndarray:
 
 def plan_config(seed: int = 0, robot_radius: float = PLAN_ROBOT_RADIUS):
     """Return the planner settings used everywhere: escapes on, seeded, inflation given."""
-    import planner
+    from .. import planner
 
     return planner.PlannerConfig(field=planner.FieldConfig(robot_radius=float(robot_radius)),
                                  seed=int(seed))
@@ -565,7 +564,7 @@ class DriveResult:
 def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
                preset: Preset) -> DriveResult:
     """Drive ``path`` from ``start`` with the PathFollower; record any collision."""
-    import planner
+    from .. import planner
 
     path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
     world.reset(start=start)
@@ -599,7 +598,7 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
         ``planning_time_s``, ``escapes``, and the arrays ``path``,
         ``trajectory`` (dropped before JSON).
     """
-    import planner
+    from .. import planner
 
     cfg = plan_config(seed, preset.plan_robot_radius)
     out = {}
@@ -666,7 +665,7 @@ def score_maps(mapper, truth: np.ndarray, maps: dict | None = None) -> dict[str,
     ``iou_occupied``, ``coverage``); DS entries add ``mean_ignorance`` (mean
     m_oe) and ``mean_conflict`` (mean K) over the same cells.
     """
-    import fusion
+    from .. import fusion
 
     truth = np.asarray(truth, dtype=bool)
     maps = mapper.maps() if maps is None else maps

@@ -19,8 +19,7 @@ __all__ = ["reproduce"]
 
 def _potential(grid, spec, goal, seed: int, robot_radius: float):
     """Return U and U_att of the field the planner builds on ``grid`` (for the 3-D plots)."""
-    import planner
-
+    from .. import planner
     from .survey import plan_config
 
     cfg = plan_config(seed, robot_radius)
@@ -66,8 +65,7 @@ def reproduce(
     dict
         The contents of ``metrics.json``.
     """
-    import fusion
-
+    from .. import fusion
     from . import figures
     from .report import check_writable, reproduce_report, write_json, write_text
     from .survey import (

@@ -8,7 +8,6 @@ Every function writes one PNG atomically (temporary file, then ``os.replace``).
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 
 import matplotlib
@@ -17,6 +16,8 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+
+from ..fusion.atomic import atomic_file
 
 __all__ = [
     "CAPTIONS",
@@ -54,18 +55,10 @@ CAPTIONS = {
 
 
 def save_figure(fig, path: str | os.PathLike, *, dpi: int = 110) -> None:
-    """Write ``fig`` to ``path`` as PNG through a temporary file and ``os.replace``."""
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=d)
-    os.close(fd)
+    """Write ``fig`` to ``path`` as PNG, atomically (:mod:`sonarsift.fusion.atomic`)."""
     try:
-        fig.savefig(tmp, dpi=dpi, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        with atomic_file(path) as fh:
+            fig.savefig(fh, dpi=dpi, format="png")
     finally:
         plt.close(fig)
 

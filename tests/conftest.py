@@ -1,16 +1,11 @@
-"""Suite-wide: skip the tests marked ``gl`` cleanly where no OpenGL context can be made.
-
-It sits at the repository root, not in tests/, so that pytest puts the root
-(where the packages are) on sys.path rather than tests/, whose fusion/, sim/,
-planner/ and benchmarks/ folders would otherwise shadow an editable install.
-"""
+"""Suite-wide: skip the tests marked ``gl`` cleanly where no OpenGL context can be made."""
 
 import subprocess
 import sys
 
 import pytest
 
-_GL_PROBE = "import sim; from sim._gl import check_gl; print(check_gl())"
+_GL_PROBE = "from sonarsift.sim._gl import check_gl; print(check_gl())"
 
 
 def _gl_status() -> tuple[bool, str]:

@@ -28,8 +28,7 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
     dict
         ``n_scans``, ``n_frames``, ``path``.
     """
-    import fusion
-
+    from .. import fusion
     from .report import check_writable
     from .survey import get_preset, make_survey_world, run_survey
 
@@ -49,7 +48,7 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
 
 def spec_from_settings(settings: dict, recording=None, resolution: float | None = None):
     """Return the grid of a recording: from its settings, else its poses' box + max range."""
-    import fusion
+    from .. import fusion
 
     spec = settings.get("spec") if isinstance(settings, dict) else None
     if spec and resolution is None:
@@ -72,7 +71,7 @@ def spec_from_settings(settings: dict, recording=None, resolution: float | None 
 
 def mapper_kwargs_from_settings(settings: dict) -> dict:
     """``Mapper`` keyword arguments rebuilt from a recording's settings (same as live)."""
-    import fusion
+    from .. import fusion
 
     m = settings.get("mapper", {}) if isinstance(settings, dict) else {}
     kwargs: dict = {}
@@ -98,8 +97,7 @@ def map_recording(path: str, out: str, *, resolution: float | None = None) -> di
     dict
         ``maps`` (the layers), ``spec``, ``mapper``.
     """
-    import fusion
-
+    from .. import fusion
     from . import figures
     from .report import check_writable, write_json
 

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from ..fusion import GridSpec, StereoConfig, detect_landmarks, landmark_evidence
-from ..fusion.stereo import _ratio_matches, _sift
+from ..fusion.stereo import ratio_matches, sift_detector
 from ._timing import main
 
 H, W = 240, 320
@@ -146,13 +146,13 @@ def run(quick: bool = False) -> list[dict]:
     left, right = office_pair()
     pose = _pose()
     gray = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY)
-    sift = _sift(cfg.n_features, float(cfg.contrast_threshold))
+    sift = sift_detector(cfg.n_features, float(cfg.contrast_threshold))
     # Warm-up (detector creation, first-call allocations) outside the timing.
     lm = detect_landmarks(left, right, INTRINSICS, BASELINE, pose, cfg)
     n_kp = len(sift.detect(gray, None))
     _, dl = sift.detectAndCompute(gray, None)
     _, dr = sift.detectAndCompute(cv2.cvtColor(right, cv2.COLOR_RGB2GRAY), None)
-    qi, ti = _ratio_matches(dl, dr, cfg.ratio)
+    qi, ti = ratio_matches(dl, dr, cfg.ratio)
     same = set(zip(qi.tolist(), ti.tolist(), strict=True)) == set(_bf_ratio(dl, dr, cfg.ratio))
 
     seq = StereoConfig(parallel=False)
@@ -166,7 +166,7 @@ def run(quick: bool = False) -> list[dict]:
             lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, seq),
             lambda: detect_landmarks(left, right, INTRINSICS, BASELINE, pose, two),
             lambda: landmark_evidence(lm, spec, cfg),
-            lambda: _ratio_matches(dl, dr, cfg.ratio),
+            lambda: ratio_matches(dl, dr, cfg.ratio),
             lambda: _bf_ratio(dl, dr, cfg.ratio),
         ],
         repeats,

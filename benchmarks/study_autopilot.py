@@ -7,12 +7,14 @@ out at a time:
 
 * ``full``: the default policy;
 * ``no_guard``: ``guard_margin=None`` (no sonar guard);
-* ``no_tight``: ``tight_factor=1`` (no A* on the tighter inflation);
-* ``no_frontier``: no A* to the reachable cell nearest the goal;
-* ``no_free``: the robot's own footprint not marked free before planning.
+* ``no_tight``: ``fallbacks=("frontier",)`` (no A* on the tighter inflation);
+* ``no_frontier``: ``fallbacks=("astar_tight",)`` (no A* to the reachable cell
+  nearest the goal);
+* ``no_free``: ``free_footprint=False`` (the robot's own footprint not marked
+  free before planning).
 
 Each row: variant, fusion method, reached / collided / timed out, and the
-seeds that did not reach the goal. The tables in docs/env.md come from here.
+seeds that did not reach the goal.
 
 Run ``python -m sonarsift.benchmarks.study_autopilot`` (about 3 minutes per variant on 2
 cores with 30 tasks; ``--variants full no_guard``, ``--tasks 10``,
@@ -25,28 +27,25 @@ import argparse
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 
-import numpy as np
-
-VARIANTS = ("full", "no_guard", "no_tight", "no_frontier", "no_free")
+#: Each variant's switches on :class:`sim.PotentialFieldPolicy`.
+VARIANT_SWITCHES = {
+    "full": {},
+    "no_guard": {"guard_margin": None},
+    "no_tight": {"fallbacks": ("frontier",)},
+    "no_frontier": {"fallbacks": ("astar_tight",)},
+    "no_free": {"free_footprint": False},
+}
+VARIANTS = tuple(VARIANT_SWITCHES)
 
 
 def _episode(job: tuple[str, str, int, float | None]) -> tuple[str, str, int, bool, bool]:
     import gymnasium as gym
 
     from .. import sim
-    from ..sim import policy as sp
 
     variant, fusion, seed, margin = job
     kwargs = {} if margin is None else {"guard_margin": margin}
-    if variant == "no_guard":
-        kwargs["guard_margin"] = None
-    elif variant == "no_tight":
-        kwargs["tight_factor"] = 1.0
-    elif variant == "no_frontier":
-        sp._nearest_reachable = lambda *a, **k: None  # this worker process only
-    elif variant == "no_free":
-        sp.PotentialFieldPolicy._planning_map = (
-            lambda self, start, goal: np.array(self.env.current_map(), np.float32, copy=True))
+    kwargs.update(VARIANT_SWITCHES[variant])
     env = gym.make("sonarsift/OfficeNav-v0", fusion=fusion, use_sift=True, stereo_every=3)
     try:
         policy = sim.PotentialFieldPolicy(env, **kwargs)
@@ -68,8 +67,8 @@ def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
     """
     jobs = [(v, f, k, guard_margin) for v in variants for f in ("bayes", "ds")
             for k in range(tasks)]
-    # Workers are started fresh (forkserver): each patches the policy for its
-    # own variant only, and a fork after rendering would inherit GL state.
+    # Workers are started fresh (forkserver): a fork after rendering would
+    # inherit GL state.
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"),
                              max_tasks_per_child=1) as ex:
         results = list(ex.map(_episode, jobs))

@@ -44,7 +44,14 @@ import numpy as np
 
 from .types import CellEvidence, GridSpec, Landmarks, StereoFrame
 
-__all__ = ["StereoConfig", "detect_landmarks", "landmark_evidence", "landmarks_from_frame"]
+__all__ = [
+    "StereoConfig",
+    "detect_landmarks",
+    "landmark_evidence",
+    "landmarks_from_frame",
+    "ratio_matches",
+    "sift_detector",
+]
 
 # Tolerance on the orthonormality of a pose's rotation block. Poses built from
 # float64 trigonometry are orthonormal to ~1e-15; anything worse than this is
@@ -204,11 +211,14 @@ _DEFAULT = StereoConfig()
 
 
 @functools.lru_cache(maxsize=8)
-def _sift(n_features: int, contrast_threshold: float, side: int = 0,
-          octave_layers: int = 3) -> cv2.SIFT:
-    # Creating a SIFT object allocates its tables; do it once per setting per
-    # process. One object per image side, so the two concurrent
-    # detectAndCompute calls never share an object.
+def sift_detector(n_features: int, contrast_threshold: float, side: int = 0,
+                  octave_layers: int = 3) -> cv2.SIFT:
+    """Return the SIFT detector for these settings and image ``side`` (0 left, 1 right).
+
+    Creating a SIFT object allocates its tables; do it once per setting per
+    process. One object per image side, so the two concurrent
+    ``detectAndCompute`` calls never share an object.
+    """
     return cv2.SIFT_create(nfeatures=n_features, nOctaveLayers=octave_layers,
                            contrastThreshold=contrast_threshold)
 
@@ -227,8 +237,8 @@ def _pool() -> ThreadPoolExecutor:
 
 def _detect_pair(gl: np.ndarray, gr: np.ndarray, cfg: StereoConfig):
     """SIFT keypoints and descriptors of both images, concurrently if configured."""
-    sift_l = _sift(cfg.n_features, float(cfg.contrast_threshold), 0, cfg.octave_layers)
-    sift_r = _sift(cfg.n_features, float(cfg.contrast_threshold), 1, cfg.octave_layers)
+    sift_l = sift_detector(cfg.n_features, float(cfg.contrast_threshold), 0, cfg.octave_layers)
+    sift_r = sift_detector(cfg.n_features, float(cfg.contrast_threshold), 1, cfg.octave_layers)
     if not cfg.parallel:
         return sift_l.detectAndCompute(gl, None), sift_r.detectAndCompute(gr, None)
     # OpenCV releases the GIL, and SIFT's own parallel loops leave cores idle
@@ -248,7 +258,7 @@ def _blas():
     return ThreadpoolController().select(user_api="blas")
 
 
-def _ratio_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+def ratio_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """Nearest right descriptor of each left one, kept if it passes Lowe's ratio test.
 
     The same matches as ``cv2.BFMatcher(NORM_L2).knnMatch(dl, dr, k=2)``
@@ -409,7 +419,7 @@ def detect_landmarks(
     if dl is None or len(kl) == 0 or dr is None or len(kr) < 2:
         # Nothing to match (the ratio test needs a second-best candidate).
         return empty
-    qi, ti = _ratio_matches(dl, dr, cfg.ratio)
+    qi, ti = ratio_matches(dl, dr, cfg.ratio)
     if qi.size == 0:
         return empty
     pl = cv2.KeyPoint_convert(kl)[qi].astype(np.float64)

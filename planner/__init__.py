@@ -10,24 +10,48 @@ from .coverage import coverage_waypoints
 from .descent import PlannerConfig, PlanResult, PlanStatus, plan, shortcut
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
+from .freespace import (
+    clear_discs,
+    clearance_grid,
+    free_for_robot,
+    nearest_reachable,
+    reachable_component,
+)
 from .grid import astar, astar_length, navigation_function, path_length
+from .guard import (
+    GuardConfig,
+    SafetyGuard,
+    echo_arc_points,
+    footprint_distances,
+    occupied_points_near,
+)
 from .metrics import clearance, path_metrics
 
 __all__ = [
     "FieldConfig",
     "FollowerConfig",
+    "GuardConfig",
     "PathFollower",
     "PlanResult",
     "PlanStatus",
     "PlannerConfig",
     "PotentialField",
+    "SafetyGuard",
     "astar",
     "astar_length",
+    "clear_discs",
     "clearance",
+    "clearance_grid",
     "coverage_waypoints",
+    "echo_arc_points",
+    "footprint_distances",
+    "free_for_robot",
     "navigation_function",
+    "nearest_reachable",
+    "occupied_points_near",
     "path_length",
     "path_metrics",
     "plan",
+    "reachable_component",
     "shortcut",
 ]

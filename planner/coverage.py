@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt, label
 from scipy.sparse.csgraph import dijkstra
 
 from ..fusion.types import GridSpec
-from .field import _check_point, _sweep_margin
+from .field import check_point, sweep_margin
+from .freespace import clearance_grid, reachable_component
 from .grid import grid_graph
 
 __all__ = ["coverage_waypoints"]
@@ -50,7 +50,7 @@ def coverage_waypoints(
         raise ValueError(f"free must be a bool grid, got dtype {fr.dtype}")
     if fr.shape != spec.shape:
         raise ValueError(f"free has shape {fr.shape} but its spec has shape {spec.shape}")
-    start = _check_point(start, "start")
+    start = check_point(start, "start")
     res = spec.resolution
     if not (np.isfinite(spacing) and spacing >= res):
         raise ValueError(f"spacing must be >= the resolution {res}, got {spacing!r}")
@@ -59,16 +59,12 @@ def coverage_waypoints(
     if not spec.contains(*start):
         raise ValueError(f"start {tuple(start)} is outside the map")
     # Same clearance convention and step margin as the planner's free cells.
-    if (~fr).any():
-        clr = res * distance_transform_edt(fr) - 0.5 * res
-    else:
-        clr = np.full(fr.shape, np.inf)
-    ok = fr & (clr - robot_radius > _sweep_margin(robot_radius + 0.5 * res, res * np.sqrt(2.0)))
+    clr = clearance_grid(~fr, spec)
+    ok = fr & (clr - robot_radius > sweep_margin(robot_radius + 0.5 * res, res * np.sqrt(2.0)))
     sr, sc = (int(v) for v in spec.world_to_cell(*start))
-    if not ok[sr, sc]:
+    reach = reachable_component(ok, spec, start, snap=False)
+    if not reach.any():
         raise ValueError(f"start {tuple(start)} is within robot_radius of an obstacle")
-    lab, _ = label(ok, structure=np.ones((3, 3), bool))
-    reach = lab == lab[sr, sc]
     k = max(1, round(spacing / res))
     rows, cols = np.nonzero(reach)
     br, bc = rows // k, cols // k

@@ -37,7 +37,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..fusion.types import GridSpec
-from .field import FieldConfig, PotentialField, _check_point
+from .field import FieldConfig, PotentialField, check_point
 from .grid import navigation_function
 
 __all__ = ["PlanResult", "PlanStatus", "PlannerConfig", "plan", "shortcut"]
@@ -427,8 +427,8 @@ def plan(
     cfg = PlannerConfig() if config is None else config
     if not isinstance(cfg, PlannerConfig):
         raise ValueError(f"config must be a PlannerConfig, got {type(cfg).__name__}")
-    start = _check_point(start, "start")
-    goal = _check_point(goal, "goal")
+    start = check_point(start, "start")
+    goal = check_point(goal, "goal")
 
     def done(path, status, escapes=0):
         return PlanResult(

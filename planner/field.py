@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 
 from ..fusion.types import GridSpec
 
-__all__ = ["FieldConfig", "PotentialField"]
+__all__ = ["FieldConfig", "PotentialField", "as_map", "check_point", "sweep_margin"]
 
 _UNKNOWN_MODES = ("free", "obstacle", "cost")
 # Floor on ρ (in cells) when evaluating the repulsive *force* inside the
@@ -38,7 +38,7 @@ _HALF_DIAG = math.sqrt(0.5)
 _VECTOR_SAMPLES = 16
 
 
-def _sweep_margin(radius_plus_half: float, seg: float) -> float:
+def sweep_margin(radius_plus_half: float, seg: float) -> float:
     """Extra clearance two points need so the straight segment between them keeps clearance.
 
     If both ends of a segment of length ``seg`` are at least ``D + δ`` from every
@@ -106,7 +106,8 @@ class FieldConfig:
             raise ValueError(f"FieldConfig.unknown_cost must be >= 0, got {self.unknown_cost!r}")
 
 
-def _check_point(p, name: str) -> np.ndarray:
+def check_point(p, name: str) -> np.ndarray:
+    """Return ``p`` as a float64 ``(x, y)`` array; ``ValueError`` naming ``name`` otherwise."""
     arr = np.asarray(p, dtype=np.float64).reshape(-1)
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be a finite (x, y) pair, got {p!r}")
@@ -193,23 +194,23 @@ class PotentialField:
             self.distance = np.full(spec.shape, np.inf)
         d_half = cfg.robot_radius + 0.5 * res
         # Grid steps are at most one diagonal (res·√2) long.
-        self.grid_margin = _sweep_margin(d_half, res * np.sqrt(2.0))
+        self.grid_margin = sweep_margin(d_half, res * np.sqrt(2.0))
         # Continuous steps are checked at samples this far apart.
         self.sample_spacing = 0.25 * res
-        self.point_margin = _sweep_margin(d_half, self.sample_spacing)
+        self.point_margin = sweep_margin(d_half, self.sample_spacing)
         self.free = self.distance > self.grid_margin
         # Every point of a "safe" cell is admissible: ρ is 1-Lipschitz and no
         # point of a cell is farther than res/√2 from its centre.
         self._safe = self.distance - res / np.sqrt(2.0) > self.point_margin
         self._maybe = self.distance + res / np.sqrt(2.0) > self.point_margin
-        self.goal = None if goal is None else _check_point(goal, "goal")
+        self.goal = None if goal is None else check_point(goal, "goal")
         self._extent = spec.extent
 
     # ------------------------------------------------------------------ goal
     def with_goal(self, goal) -> PotentialField:
         """Return the same field (obstacles, ρ shared, not recomputed) with another goal."""
         new = copy.copy(self)
-        new.goal = _check_point(goal, "goal")
+        new.goal = check_point(goal, "goal")
         for key in ("U_att", "U", "_grad_att", "gradient_grid", "local_minima"):
             new.__dict__.pop(key, None)
         # The goal-free parts stay cached (copied references).

@@ -21,7 +21,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 
 from ..fusion.sonar import cached_njit
 from ..fusion.types import GridSpec
-from .field import FieldConfig, PotentialField, _check_point
+from .field import FieldConfig, PotentialField, check_point
 
 __all__ = ["astar", "astar_length", "grid_graph", "navigation_function"]
 
@@ -248,8 +248,8 @@ def astar(
         None if start or goal is off the grid or not free, or no route exists.
     """
     field = _as_field(map_or_obstacles, spec, config)
-    start = _check_point(start, "start")
-    goal = _check_point(goal, "goal")
+    start = check_point(start, "start")
+    goal = check_point(goal, "goal")
     if not (spec.contains(*start) and spec.contains(*goal)):
         return None
     s = tuple(int(v) for v in spec.world_to_cell(*start))

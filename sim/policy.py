@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
-from scipy import ndimage
 
 from .. import planner
 
@@ -21,6 +21,8 @@ __all__ = ["PotentialFieldPolicy"]
 
 #: A frontier target closer than this (m) counts as reached: turn in place instead.
 NEAR_M = 0.3
+#: The fallbacks tried, in this order, when the potential-field plan fails.
+FALLBACKS = ("astar_tight", "frontier")
 
 
 class PotentialFieldPolicy:
@@ -30,12 +32,10 @@ class PotentialFieldPolicy:
     closer than ``tight_factor`` × robot radius to a cell the map now calls
     occupied, or when the follower reports the
     end of a path that does not reach the goal, it plans from the robot's
-    pose to the goal on ``env.unwrapped.current_map()``. Each step of the
-    chain below earns its place on 30 random office tasks (docs/env.md: with
-    all of them 28/30 (Bayes) and 27/30 (DS) reach the goal; without the
-    tight A* 22 and 20, without the frontier 17 and 24, without marking the
-    robot's footprint free 26 and 26), and ``stats`` counts how often each
-    made the path:
+    pose to the goal on ``env.unwrapped.current_map()``, trying in turn (each
+    fallback can be switched off, ``fallbacks=``, to measure what it buys:
+    ``python -m sonarsift.benchmarks.study_autopilot``); ``stats`` counts how
+    often each made the path:
 
     1. ``"plan"``: :func:`planner.plan` (potential field, eqs. 13–16, random
        walks and the navigation-function fallback), which finds a route
@@ -64,8 +64,8 @@ class PotentialFieldPolicy:
     stands now) becomes a turn in place (either way) or a short back-off,
     and the policy replans on the next step. Pure pursuit cuts corners, and
     the ``"astar_tight"`` paths pass door jambs closely: without the guard
-    the robot clipped a jamb or a pillar in 3 of 30 random office tasks
-    with the Bayes map (``stats["guard"]`` counts the steps it acted on).
+    the robot can clip a jamb or a pillar (``stats["guard"]`` counts the
+    steps the guard acted on).
 
     Parameters
     ----------
@@ -88,6 +88,10 @@ class PotentialFieldPolicy:
         echoes, metres; None turns the guard off.
     guard_horizon : float, default 0.3
         Seconds of a command the guard sweeps the chassis footprint along.
+    fallbacks : sequence of {"astar_tight", "frontier"}, default both
+        The fallbacks tried, in the order above, when the plan fails.
+    free_footprint : bool, default True
+        Mark the robot's footprint and the goal's disk free before planning.
 
     Examples
     --------
@@ -109,6 +113,8 @@ class PotentialFieldPolicy:
         tight_factor: float = 0.75,
         guard_margin: float | None = 0.03,
         guard_horizon: float = 0.3,
+        fallbacks: Sequence[str] = FALLBACKS,
+        free_footprint: bool = True,
     ) -> None:
         base = env.unwrapped
         for attr in ("current_map", "map_spec", "pose", "goal", "speed_limits", "episode",
@@ -141,7 +147,13 @@ class PotentialFieldPolicy:
             raise ValueError(f"guard_horizon must be > 0, got {guard_horizon!r}")
         self.guard_margin = None if guard_margin is None else float(guard_margin)
         self.guard_horizon = float(guard_horizon)
-        self._footprint: tuple[float, float, float, float] | None = None
+        unknown = [f for f in fallbacks if f not in FALLBACKS]
+        if isinstance(fallbacks, str) or unknown:
+            raise ValueError(f"fallbacks must be a subset of {FALLBACKS}, got {fallbacks!r}")
+        self.fallbacks = tuple(f for f in FALLBACKS if f in fallbacks)
+        self.free_footprint = bool(free_footprint)
+        #: The sonar guard (None: off, or not built yet: it needs the env's world).
+        self.guard: planner.SafetyGuard | None = None
         self._episode = -1
         self._since_plan = 0
         self._follower: planner.PathFollower | None = None
@@ -171,8 +183,6 @@ class PotentialFieldPolicy:
         if env.episode != self._episode:
             self._episode = env.episode
             self.reset()
-        if self._footprint is None and env.world is not None:
-            self._footprint = env.world.robot_footprint
         pose = env.pose()
         self._since_plan += 1
         if (
@@ -187,7 +197,7 @@ class PotentialFieldPolicy:
             v, omega = 0.0, w_max
         else:
             v, omega = self._follower.command(pose)
-        guarded = self._guard(pose, v, omega)
+        guarded = self.guard_command(pose, v, omega)
         if guarded is not None:
             v, omega = guarded
             self.stats["guard"] += 1
@@ -216,7 +226,7 @@ class PotentialFieldPolicy:
         elif fld is not None:
             # No plain A* on the same inflation: plan()'s navigation-function
             # fallback already finds a route whenever one exists on this map.
-            if self.tight_factor < 1.0:
+            if self.tight_factor < 1.0 and "astar_tight" in self.fallbacks:
                 # Less inflation: sonar blur narrows every doorway by about
                 # the cone's width; the follower still keeps to the middle.
                 tight_cfg = dataclasses.replace(
@@ -225,11 +235,12 @@ class PotentialFieldPolicy:
                 found = planner.astar(tight, spec, start, goal)
                 if found is not None and len(found) >= 2:
                     path, source, fld = np.asarray(found, dtype=np.float64), "astar_tight", tight
-            if path is None:
+            if path is None and "frontier" in self.fallbacks:
                 # The goal is cut off on the current map: a doorway seen from
                 # afar through a 25° cone looks shut. Go to the reachable cell
                 # nearest the goal; close up, the sonar sees through the door.
-                target = _nearest_reachable(fld.free, spec, start, goal)
+                target = planner.nearest_reachable(fld.free, spec, start, goal,
+                                                   min_distance=NEAR_M)
                 if target is not None:
                     found = planner.astar(fld, spec, start, target)
                     if found is not None and len(found) >= 2:
@@ -260,15 +271,13 @@ class PotentialFieldPolicy:
         """
         env = self.env
         spec = env.map_spec
-        grid = np.array(env.current_map(), dtype=np.float32, copy=True)
+        grid = env.current_map()
+        if not self.free_footprint:
+            return np.array(grid, dtype=np.float32, copy=True)
         radius = float(self.config.field.robot_radius) + 0.5 * spec.resolution
-        xs, ys = spec.cell_centres()
         threshold = float(self.config.field.obstacle_threshold)
-        free_value = np.float32(min(0.5, threshold) - 0.1)
-        for x, y in (start, goal):
-            disk = (xs - x) ** 2 + (ys - y) ** 2 <= radius**2
-            np.minimum(grid, free_value, out=grid, where=disk)
-        return grid
+        return planner.clear_discs(grid, spec, (start, goal), radius,
+                                   min(0.5, threshold) - 0.1)
 
     def _blocked(self, pose: np.ndarray) -> bool:
         """Whether the path ahead (``lookahead`` metres) passes too close to an occupied cell."""
@@ -302,136 +311,37 @@ class PotentialFieldPolicy:
         obstacles = grid >= threshold
         if not obstacles.any():
             return False
-        clearance = ndimage.distance_transform_edt(~obstacles) * spec.resolution
+        clearance = planner.clearance_grid(obstacles, spec)
         need = self.tight_factor * float(self.config.field.robot_radius)
         return bool(np.any(clearance[rows[inside], cols[inside]] < need))
 
-    def _echo_points(self) -> np.ndarray | None:
-        """World (x, y) of the latest scan's echoes, sampled across each cone's arc."""
-        scan = self.env.last_scan
-        if scan is None:
-            return None
-        r = np.asarray(scan.ranges, dtype=np.float64)
-        ok = ~np.asarray(scan.no_echo, bool) & np.isfinite(r) & (r >= scan.min_range)
-        if not ok.any():
-            return None
-        poses = np.asarray(scan.poses, dtype=np.float64)[ok]
-        # The echo lies somewhere on the cone's arc at range r: take the arc.
-        spread = np.linspace(-0.5, 0.5, 5) * float(scan.aperture)
-        ang = poses[:, 2:3] + spread[None, :]
-        x = poses[:, 0:1] + r[ok, None] * np.cos(ang)
-        y = poses[:, 1:2] + r[ok, None] * np.sin(ang)
-        return np.stack([x.ravel(), y.ravel()], axis=1)
+    def guard_command(self, pose, v: float, omega: float) -> tuple[float, float] | None:
+        """Return the sonar guard's replacement for ``(v, ω)``, or None when it stands.
 
-    def _map_points(self, pose) -> np.ndarray | None:
-        """World (x, y) of the cells the current map calls occupied, within 1 m of the robot.
-
-        Cells the footprint already covers are left out: the robot stands
-        there, so they are sonar blur (as in :meth:`_planning_map`).
+        The latest scan's echo arcs and the mapped obstacles within 1 m
+        (:func:`planner.occupied_points_near`; the sonar is blind within its
+        minimum range, e.g. to a door jamb at the chassis' corner) against the
+        chassis footprint (``World.robot_footprint``) swept along the command:
+        :class:`planner.SafetyGuard`.
         """
+        if self.guard_margin is None:
+            return None
         env = self.env
+        if self.guard is None:
+            if env.world is None:
+                return None
+            self.guard = planner.SafetyGuard(
+                env.world.robot_footprint,
+                planner.GuardConfig(margin=self.guard_margin, horizon=self.guard_horizon))
         spec = env.map_spec
-        if spec is None:
-            return None
-        grid = env.current_map()
-        (r0, r1), (c0, c1) = spec.world_to_cell(
-            np.array([pose[0] - 1.0, pose[0] + 1.0]), np.array([pose[1] - 1.0, pose[1] + 1.0]),
-            check=False)
-        rows, cols = grid.shape
-        r0, c0 = max(int(r0), 0), max(int(c0), 0)
-        r1, c1 = min(int(r1) + 1, rows), min(int(c1) + 1, cols)
-        if r0 >= r1 or c0 >= c1:
-            return None
-        rr, cc = np.nonzero(grid[r0:r1, c0:c1] >= float(self.config.field.obstacle_threshold))
-        if rr.size == 0:
-            return None
-        xs, ys = spec.cell_to_world(rr + r0, cc + c0)
-        pts = np.stack([xs, ys], axis=1)
-        keep = self._distances(pts, pose) > 0.5 * spec.resolution
-        return pts[keep] if keep.any() else None
-
-    def _distances(self, pts: np.ndarray, pose) -> np.ndarray:
-        """Distance from each point to the robot's footprint box at ``pose`` (0 inside)."""
-        x0, x1, y0, y1 = self._footprint
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
-        xr, yr = c * dx + s * dy, -s * dx + c * dy
-        ox = np.maximum(np.maximum(x0 - xr, xr - x1), 0.0)
-        oy = np.maximum(np.maximum(y0 - yr, yr - y1), 0.0)
-        return np.hypot(ox, oy)
-
-    def _clearance(self, pts: np.ndarray, pose) -> float:
-        """Smallest distance from the points to the robot's footprint box at ``pose`` (0 inside)."""
-        return float(self._distances(pts, pose).min())
-
-    def _sweep(self, clearance, pose, v: float, omega: float) -> float:
-        """Smallest ``clearance`` over the poses of ``(v, ω)`` held for ``guard_horizon`` s."""
-        x, y, th = (float(q) for q in pose)
-        n = max(2, math.ceil(self.guard_horizon / 0.05))
-        dt = self.guard_horizon / n
-        worst = math.inf
-        for _ in range(n):
-            x += v * math.cos(th) * dt
-            y += v * math.sin(th) * dt
-            th += omega * dt
-            worst = min(worst, clearance((x, y, th)))
-        return worst
-
-    def _guard(self, pose, v: float, omega: float) -> tuple[float, float] | None:
-        """Replace a command that would bring the chassis within ``guard_margin`` of an obstacle.
-
-        A last line of defence under the planner: the sonar's latest echoes
-        (each taken as the whole arc of its cone) and the mapped obstacles
-        within 1 m (:meth:`_map_points`) against the chassis footprint
-        (``World.robot_footprint``) swept along the command for
-        ``guard_horizon`` seconds. A command that ends nearer one than
-        ``guard_margin`` and nearer than the robot stands now is replaced by
-        the first safe one of: turning in place the way commanded, creeping
-        straight ahead, turning the other way, backing off; ``(0, 0)`` when
-        none is. Returns None when the command stands.
-        """
-        if self.guard_margin is None or self._footprint is None:
-            return None
-        # Echo arcs, and the mapped obstacles nearby (the sonar is blind within
-        # its minimum range, e.g. to a door jamb at the chassis' corner); a
-        # mapped cell's surface may lie half a cell nearer than its centre.
-        echoes = self._echo_points()
-        cells = self._map_points(pose)
+        echoes = planner.echo_arc_points(env.last_scan)
+        cells = None
+        if spec is not None:
+            cells = planner.occupied_points_near(
+                env.current_map(), spec, pose, radius=1.0,
+                threshold=float(self.config.field.obstacle_threshold), box=self.guard.box)
         if echoes is None and cells is None:
             return None
-        half = 0.5 * self.env.map_spec.resolution
-        sets = [(p, 0.0) for p in (echoes,) if p is not None]
-        sets += [(p, half) for p in (cells,) if p is not None]
-
-        def clearance(q) -> float:
-            return min(self._clearance(p, q) - off for p, off in sets)
-
-        now = clearance(pose)
-
-        def unsafe(cmd) -> bool:
-            after = self._sweep(clearance, pose, *cmd)
-            return after < self.guard_margin and after < now - 1e-6
-
-        if not unsafe((v, omega)):
-            return None
-        v_max, w_max = self.env.speed_limits
-        turn = math.copysign(max(abs(omega), 0.5 * w_max), omega if omega != 0 else 1.0)
-        creep = 0.25 * v_max
-        for cmd in ((0.0, turn), (creep, 0.0), (0.0, -turn), (-creep, 0.0)):
-            if not unsafe(cmd):
-                return cmd
-        return 0.0, 0.0
-
-
-def _nearest_reachable(free: np.ndarray, spec, start, goal) -> tuple[float, float] | None:
-    """Centre of the free cell reachable from ``start`` (8-connected) nearest to ``goal``."""
-    r, c = spec.world_to_cell(*start, check=False)
-    if not (spec.in_bounds(r, c) and free[r, c]):
-        return None
-    labels, _ = ndimage.label(free, structure=np.ones((3, 3), bool))
-    rows, cols = np.nonzero(labels == labels[r, c])
-    xs, ys = spec.cell_to_world(rows, cols)
-    i = int(np.argmin(np.hypot(xs - goal[0], ys - goal[1])))
-    if math.hypot(xs[i] - start[0], ys[i] - start[1]) < NEAR_M:
-        return None  # already there: sweeping in place is what can help now
-    return float(xs[i]), float(ys[i])
+        half = 0.5 * spec.resolution if spec is not None else 0.0
+        return self.guard.filter(pose, v, omega, speed_limits=env.speed_limits,
+                                 points=[(echoes, 0.0), (cells, half)])

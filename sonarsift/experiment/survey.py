@@ -226,69 +226,22 @@ def make_survey_world(
     return world
 
 
-def _free_for_robot(truth: np.ndarray, spec, robot_radius: float) -> np.ndarray:
-    """Cells whose centre lies at least ``robot_radius`` from every occupied cell."""
-    from scipy import ndimage
-
-    dist = ndimage.distance_transform_edt(~truth) * spec.resolution
-    return dist > robot_radius
-
-
-def _reachable(free: np.ndarray, spec, xy) -> np.ndarray:
-    """Return the component of ``free`` holding the cell under ``xy`` (or the nearest)."""
-    from scipy import ndimage
-
-    labels, _ = ndimage.label(free, structure=np.ones((3, 3), bool))
-    r, c = spec.world_to_cell(xy[0], xy[1], check=False)
-    r, c = int(r), int(c)
-    if spec.in_bounds(r, c) and labels[r, c] > 0:
-        return labels == labels[r, c]
-    rows, cols = np.nonzero(free)
-    if rows.size == 0:
-        raise ValueError("the scene has no free space wide enough for the robot")
-    k = int(np.argmin((rows - r) ** 2 + (cols - c) ** 2))
-    return labels == labels[rows[k], cols[k]]
-
-
 def _connect(truth: np.ndarray, spec, a, b) -> np.ndarray:
     """Return a collision-free polyline from ``a`` to ``b`` on the ground truth (A*).
 
     The survey follower cuts corners (pure pursuit), so the route keeps more
-    than the robot's radius from walls where the layout allows it.
+    than the robot's radius from walls where the layout allows it. Each A*
+    path is shortcut by line of sight on the same inflation
+    (:func:`planner.shortcut`).
     """
     from .. import planner
 
     for radius in (0.45, 0.35, 0.28):
-        path = planner.astar(truth, spec, a, b, config=planner.FieldConfig(robot_radius=radius))
+        fld = planner.PotentialField(truth, spec, planner.FieldConfig(robot_radius=radius))
+        path = planner.astar(fld, spec, a, b)
         if path is not None:
-            return _simplify(np.asarray(path, dtype=np.float64), truth, spec, radius)
+            return planner.shortcut(np.asarray(path, dtype=np.float64), fld)
     return np.asarray([a, b], dtype=np.float64)
-
-
-def _simplify(path: np.ndarray, truth: np.ndarray, spec, radius: float) -> np.ndarray:
-    """Drop A* staircase points where the straight segment keeps ``radius`` clearance."""
-    from scipy import ndimage
-
-    dist = ndimage.distance_transform_edt(~truth) * spec.resolution
-    def clear(p, q) -> bool:
-        n = max(2, int(np.ceil(np.hypot(*(q - p)) / (0.5 * spec.resolution))) + 1)
-        t = np.linspace(0.0, 1.0, n)[:, None]
-        pts = p + t * (q - p)
-        r, c = spec.world_to_cell(pts[:, 0], pts[:, 1], check=False)
-        ok = spec.in_bounds(r, c)
-        if not ok.all():
-            return False
-        return bool(np.all(dist[r, c] > radius))
-
-    out = [path[0]]
-    i = 0
-    while i < len(path) - 1:
-        j = len(path) - 1
-        while j > i + 1 and not clear(path[i], path[j]):
-            j -= 1
-        out.append(path[j])
-        i = j
-    return np.asarray(out)
 
 
 def survey_route(world, truth: np.ndarray, spec, start_xy, preset: Preset) -> np.ndarray:
@@ -337,8 +290,10 @@ def choose_goal(truth: np.ndarray, spec, start_xy, rng: np.random.Generator, *,
     ``robot_radius + margin`` whose straight-line distance from the start is
     in the top quarter of those cells, so paths cross the office.
     """
-    free = _free_for_robot(np.asarray(truth, bool), spec, robot_radius + margin)
-    comp = _reachable(free, spec, start_xy)
+    from .. import planner
+
+    free = planner.free_for_robot(np.asarray(truth, bool), spec, robot_radius + margin)
+    comp = planner.reachable_component(free, spec, start_xy)
     rows, cols = np.nonzero(comp)
     x, y = spec.cell_to_world(rows, cols)
     d = np.hypot(x - start_xy[0], y - start_xy[1])

@@ -99,9 +99,7 @@ class _GuardEnv:
 
 
 def _guard(env, v, omega, **kw):
-    policy = sim.PotentialFieldPolicy(env, **kw)
-    policy._footprint = env.world.robot_footprint
-    return policy._guard(env.pose(), v, omega)
+    return sim.PotentialFieldPolicy(env, **kw).guard_command(env.pose(), v, omega)
 
 
 def test_guard_stops_forward_motion_into_a_close_echo():

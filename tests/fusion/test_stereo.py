@@ -253,14 +253,14 @@ def _bf_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[set, set]
 def test_ratio_matcher_equals_cv2_bfmatcher(n, m, dim, top, ratio, seed) -> None:
     # Integer-valued float32 descriptors, as SIFT gives; small value ranges
     # (top=3) and few dimensions make ties and exact duplicates common.
-    from sonarsift.fusion.stereo import _ratio_matches
+    from sonarsift.fusion.stereo import ratio_matches
 
     rng = np.random.default_rng(seed)
     dl = rng.integers(0, top + 1, (n, dim)).astype(np.float32)
     dr = rng.integers(0, top + 1, (m, dim)).astype(np.float32)
     if n and m > 1 and rng.random() < 0.3:
         dr[rng.integers(m)] = dl[rng.integers(n)]  # an exact match
-    qi, ti = _ratio_matches(dl, dr, ratio)
+    qi, ti = ratio_matches(dl, dr, ratio)
     got = set(zip(qi.tolist(), ti.tolist(), strict=True))
     if n == 0 or m < 2:
         assert got == set()
@@ -271,7 +271,7 @@ def test_ratio_matcher_equals_cv2_bfmatcher(n, m, dim, top, ratio, seed) -> None
 
 
 def test_ratio_matcher_on_real_sift_descriptors() -> None:
-    from sonarsift.fusion.stereo import _ratio_matches
+    from sonarsift.fusion.stereo import ratio_matches
 
     rng = np.random.default_rng(5)
     left = texture(rng, H, W)
@@ -281,7 +281,7 @@ def test_ratio_matcher_on_real_sift_descriptors() -> None:
     _, dr = sift.detectAndCompute(right, None)
     assert len(dl) > 100
     assert np.array_equal(dl, np.round(dl))
-    qi, ti = _ratio_matches(dl, dr, 0.75)
+    qi, ti = ratio_matches(dl, dr, 0.75)
     want, unsure = _bf_matches(dl, dr, 0.75)
     assert len(want) > 50
     assert {p for p in zip(qi.tolist(), ti.tolist(), strict=True) if p[0] not in unsure} == want

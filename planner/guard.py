@@ -1,0 +1,202 @@
+"""A last line of defence under the planner: veto a velocity command that would hit something.
+
+In the spirit of nav2's collision monitor: the chassis footprint (a box in the
+robot's base frame) is swept along a command ``(v, ω)`` for ``horizon``
+seconds; a command whose swept footprint would end nearer an obstacle point
+than ``margin``, and nearer than the robot stands now, is replaced by the
+first safe one of: turning in place the way commanded, creeping straight
+ahead, turning the other way, backing off; ``(0, 0)`` when none is.
+
+Obstacle points come from the caller: the latest sonar echoes, each taken as
+the whole arc of its cone (:func:`echo_arc_points`), and the cells a map calls
+occupied near the robot (:func:`occupied_points_near`), which may lie half a
+cell nearer than their centres. Pure numpy: it works on a real robot's scans.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..fusion.types import GridSpec, SonarScan
+
+__all__ = [
+    "GuardConfig",
+    "SafetyGuard",
+    "echo_arc_points",
+    "footprint_distances",
+    "occupied_points_near",
+]
+
+#: Points sampled across each sonar cone's arc by :func:`echo_arc_points`.
+ARC_SAMPLES = 5
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """Settings of the :class:`SafetyGuard`.
+
+    Parameters
+    ----------
+    margin : float, default 0.03
+        Clearance (m, ≥ 0) the swept chassis must keep from every obstacle point.
+    horizon : float, default 0.3
+        Seconds (> 0) of a command the footprint is swept along.
+    step : float, default 0.05
+        Integration step of the sweep, seconds (> 0).
+    creep_fraction : float, default 0.25
+        Speed of the creep and back-off alternatives, as a fraction of ``v_max``.
+    min_turn_fraction : float, default 0.5
+        Slowest turn-in-place alternative, as a fraction of ``w_max``.
+    """
+
+    margin: float = 0.03
+    horizon: float = 0.3
+    step: float = 0.05
+    creep_fraction: float = 0.25
+    min_turn_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"GuardConfig.margin must be >= 0, got {self.margin!r}")
+        for name in ("horizon", "step"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"GuardConfig.{name} must be > 0, got {v!r}")
+        for name in ("creep_fraction", "min_turn_fraction"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 < v <= 1):
+                raise ValueError(f"GuardConfig.{name} must be in (0, 1], got {v!r}")
+
+
+def footprint_distances(points: np.ndarray, pose, box) -> np.ndarray:
+    """Distance (m) from each world point to the footprint box at ``pose`` (0 inside).
+
+    ``box`` is ``(x_min, x_max, y_min, y_max)`` in the base frame (x forward).
+    """
+    x0, x1, y0, y1 = box
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx, dy = points[:, 0] - pose[0], points[:, 1] - pose[1]
+    xr, yr = c * dx + s * dy, -s * dx + c * dy
+    ox = np.maximum(np.maximum(x0 - xr, xr - x1), 0.0)
+    oy = np.maximum(np.maximum(y0 - yr, yr - y1), 0.0)
+    return np.hypot(ox, oy)
+
+
+def echo_arc_points(scan: SonarScan | None) -> np.ndarray | None:
+    """World (x, y) of a scan's echoes, :data:`ARC_SAMPLES` points across each cone's arc.
+
+    An echo lies somewhere on its cone's arc at the measured range, so the
+    whole arc counts. None when the scan has no echo.
+    """
+    if scan is None:
+        return None
+    r = np.asarray(scan.ranges, dtype=np.float64)
+    ok = ~np.asarray(scan.no_echo, bool) & np.isfinite(r) & (r >= scan.min_range)
+    if not ok.any():
+        return None
+    poses = np.asarray(scan.poses, dtype=np.float64)[ok]
+    spread = np.linspace(-0.5, 0.5, ARC_SAMPLES) * float(scan.aperture)
+    ang = poses[:, 2:3] + spread[None, :]
+    x = poses[:, 0:1] + r[ok, None] * np.cos(ang)
+    y = poses[:, 1:2] + r[ok, None] * np.sin(ang)
+    return np.stack([x.ravel(), y.ravel()], axis=1)
+
+
+def occupied_points_near(grid: np.ndarray, spec: GridSpec, pose, *, radius: float,
+                         threshold: float, box=None) -> np.ndarray | None:
+    """World centres of the cells ``grid ≥ threshold`` within a ``radius`` square of ``pose``.
+
+    With ``box``, cells the footprint at ``pose`` already covers (centre within
+    half a cell of it) are left out: the robot stands there, so they are map
+    blur, not obstacles.
+    """
+    (r0, r1), (c0, c1) = spec.world_to_cell(
+        np.array([pose[0] - radius, pose[0] + radius]),
+        np.array([pose[1] - radius, pose[1] + radius]), check=False)
+    rows, cols = grid.shape
+    r0, c0 = max(int(r0), 0), max(int(c0), 0)
+    r1, c1 = min(int(r1) + 1, rows), min(int(c1) + 1, cols)
+    if r0 >= r1 or c0 >= c1:
+        return None
+    rr, cc = np.nonzero(grid[r0:r1, c0:c1] >= threshold)
+    if rr.size == 0:
+        return None
+    xs, ys = spec.cell_to_world(rr + r0, cc + c0)
+    pts = np.stack([xs, ys], axis=1)
+    if box is not None:
+        pts = pts[footprint_distances(pts, pose, box) > 0.5 * spec.resolution]
+    return pts if len(pts) else None
+
+
+class SafetyGuard:
+    """Veto commands whose swept footprint would come within ``margin`` of an obstacle.
+
+    Parameters
+    ----------
+    box : (x_min, x_max, y_min, y_max)
+        The chassis footprint in the base frame, metres.
+    config : GuardConfig, optional
+    """
+
+    def __init__(self, box, config: GuardConfig | None = None) -> None:
+        b = tuple(float(v) for v in box)
+        if len(b) != 4 or not all(math.isfinite(v) for v in b) or b[0] >= b[1] or b[2] >= b[3]:
+            raise ValueError(f"box must be finite (x_min < x_max, y_min < y_max), got {box!r}")
+        self.box = b
+        self.config = config if config is not None else GuardConfig()
+
+    def sweep(self, clearance, pose, v: float, omega: float) -> float:
+        """Smallest ``clearance(pose)`` over the poses of ``(v, ω)`` held for the horizon."""
+        x, y, th = (float(q) for q in pose)
+        n = max(2, math.ceil(self.config.horizon / self.config.step))
+        dt = self.config.horizon / n
+        worst = math.inf
+        for _ in range(n):
+            x += v * math.cos(th) * dt
+            y += v * math.sin(th) * dt
+            th += omega * dt
+            worst = min(worst, clearance((x, y, th)))
+        return worst
+
+    def filter(self, pose, v: float, omega: float, *, speed_limits: tuple[float, float],
+               points: list[tuple[np.ndarray, float]]) -> tuple[float, float] | None:
+        """Return the command to drive instead of ``(v, ω)``, or None when it is safe.
+
+        Parameters
+        ----------
+        pose : (x, y, θ)
+        v, omega : float
+            The commanded linear (m/s) and angular (rad/s) velocity.
+        speed_limits : (v_max, w_max)
+        points : list of (points (N, 2), offset)
+            Obstacle point sets; each point's surface may lie ``offset`` metres
+            nearer than the point (half a cell for map cells, 0 for echoes).
+        """
+        sets = [(p, float(off)) for p, off in points if p is not None and len(p)]
+        if not sets:
+            return None
+
+        def clearance(q) -> float:
+            return min(float(footprint_distances(p, q, self.box).min()) - off
+                       for p, off in sets)
+
+        now = clearance(pose)
+        margin = self.config.margin
+
+        def unsafe(cmd) -> bool:
+            after = self.sweep(clearance, pose, *cmd)
+            return after < margin and after < now - 1e-6
+
+        if not unsafe((v, omega)):
+            return None
+        v_max, w_max = speed_limits
+        turn = math.copysign(max(abs(omega), self.config.min_turn_fraction * w_max),
+                             omega if omega != 0 else 1.0)
+        creep = self.config.creep_fraction * v_max
+        for cmd in ((0.0, turn), (creep, 0.0), (0.0, -turn), (-creep, 0.0)):
+            if not unsafe(cmd):
+                return cmd
+        return 0.0, 0.0

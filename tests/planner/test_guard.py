@@ -1,0 +1,141 @@
+"""planner.SafetyGuard on hand-made echoes, against distances worked out by hand.
+
+The chassis box spans x in [-0.2, 0.2], y in [-0.15, 0.15] (base frame); the
+robot stands at the origin facing +x; v_max 0.5 m/s, w_max 1.5 rad/s; margin
+0.03 m, horizon 0.3 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sonarsift.fusion import GridSpec, SonarScan
+from sonarsift.planner import (
+    GuardConfig,
+    SafetyGuard,
+    echo_arc_points,
+    footprint_distances,
+    occupied_points_near,
+)
+
+BOX = (-0.2, 0.2, -0.15, 0.15)
+LIMITS = (0.5, 1.5)
+POSE = (0.0, 0.0, 0.0)
+
+
+NARROW = math.radians(2.0)
+
+
+def _scan(ranges, angles, aperture=NARROW):
+    angles = np.asarray(angles, float)
+    poses = np.stack([0.2 * np.cos(angles), 0.15 * np.sin(angles), angles], axis=1)
+    return SonarScan(ranges=np.asarray(ranges, float), poses=poses, aperture=aperture,
+                     min_range=0.02, max_range=5.0, no_echo=np.zeros(len(angles), bool),
+                     time=0.0)
+
+
+def _guard(points, v, omega, offset=0.0):
+    return SafetyGuard(BOX).filter(POSE, v, omega, speed_limits=LIMITS,
+                                   points=[(points, offset)])
+
+
+def test_stops_forward_motion_into_a_close_echo():
+    # An echo straight ahead 0.1 m beyond the front face (x = 0.3): 0.5 m/s for
+    # 0.3 s covers 0.15 m, past it; 0.05 m/s ends 0.085 m away, over the margin.
+    echo = echo_arc_points(_scan([0.1], [0.0]))
+    cmd = _guard(echo, 0.5, 0.0)
+    assert cmd is not None
+    assert cmd[0] <= 0.0
+    assert _guard(echo, 0.05, 0.0) is None
+    assert _guard(echo, -0.2, 0.0) is None  # backing away is always allowed
+
+
+def test_ignores_echoes_beside_the_swept_path():
+    # 0.2 m left of the left face (y = 0.35): 0.15 m ahead leaves it 0.2 m away.
+    assert _guard(echo_arc_points(_scan([0.2], [math.pi / 2])), 0.5, 0.0) is None
+
+
+def test_backs_off_when_turning_would_swing_the_front_into_an_echo():
+    # Echo 0.04 m ahead (x = 0.24). Turning 1.5 rad/s for 0.3 s: x' = 0.24 cos 0.45
+    # = 0.216, 0.016 m from the face, under the margin either way round; creeping
+    # at 0.125 m/s closes 0.0375 of the 0.04 m; backing off is what is left.
+    echo = echo_arc_points(_scan([0.04], [0.0]))
+    assert _guard(echo, 0.0, 1.5) == pytest.approx((-0.125, 0.0))
+    # 0.2 rad/s turns 0.06 rad: x' = 0.24 cos 0.06 = 0.2396, still clear.
+    assert _guard(echo, 0.0, 0.2) is None
+
+
+def test_a_cell_surface_counts_half_a_cell_nearer():
+    # A point 0.07 m ahead of the face; 0.05 m/s for 0.3 s closes 0.015 m: 0.055
+    # left as an echo (safe), 0.055 - 0.04 = 0.015 as the centre of a 0.08 m cell.
+    pt = np.array([[0.27, 0.0]])
+    assert _guard(pt, 0.05, 0.0) is None
+    assert _guard(pt, 0.05, 0.0, offset=0.04) is not None
+
+
+def test_no_points_means_no_veto():
+    assert SafetyGuard(BOX).filter(POSE, 0.5, 0.0, speed_limits=LIMITS,
+                                   points=[(None, 0.0)]) is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(-2, 2), y=st.floats(-2, 2), th=st.floats(-math.pi, math.pi),
+       px=st.floats(-2, 2), py=st.floats(-2, 2))
+def test_footprint_distance_matches_a_brute_force_box(x, y, th, px, py):
+    # Sample the box's boundary finely in the world and take the nearest sample.
+    u = np.linspace(0, 1, 401)
+    x0, x1, y0, y1 = BOX
+    edges = np.concatenate([
+        np.stack([x0 + (x1 - x0) * u, np.full_like(u, y0)], 1),
+        np.stack([x0 + (x1 - x0) * u, np.full_like(u, y1)], 1),
+        np.stack([np.full_like(u, x0), y0 + (y1 - y0) * u], 1),
+        np.stack([np.full_like(u, x1), y0 + (y1 - y0) * u], 1)])
+    c, s = math.cos(th), math.sin(th)
+    world = np.stack([x + c * edges[:, 0] - s * edges[:, 1],
+                      y + s * edges[:, 0] + c * edges[:, 1]], 1)
+    # Inside the box the distance is 0.
+    lx = c * (px - x) + s * (py - y)
+    ly = -s * (px - x) + c * (py - y)
+    inside = x0 <= lx <= x1 and y0 <= ly <= y1
+    want = 0.0 if inside else float(np.hypot(*(world - [px, py]).T).min())
+    got = float(footprint_distances(np.array([[px, py]]), (x, y, th), BOX)[0])
+    assert got == pytest.approx(want, abs=1.5e-3)
+
+
+def test_echo_arcs_span_the_cone_and_skip_no_echo_readings():
+    scan = _scan([1.0, 2.0], [0.0, math.pi], aperture=np.radians(30.0))
+    scan = SonarScan(ranges=scan.ranges, poses=scan.poses, aperture=scan.aperture,
+                     min_range=0.02, max_range=5.0, no_echo=np.array([False, True]), time=0.0)
+    pts = echo_arc_points(scan)
+    assert pts.shape == (5, 2)
+    # All at range 1 from the transducer at (0.2, 0), bearings within ±15°.
+    d = np.hypot(pts[:, 0] - 0.2, pts[:, 1])
+    np.testing.assert_allclose(d, 1.0)
+    bearings = np.degrees(np.arctan2(pts[:, 1], pts[:, 0] - 0.2))
+    np.testing.assert_allclose([bearings.min(), bearings.max()], [-15.0, 15.0])
+
+
+def test_occupied_points_near_leaves_out_the_cells_under_the_chassis():
+    spec = GridSpec((-2.0, -2.0), 0.02, (200, 200))
+    grid = np.zeros(spec.shape, np.float32)
+    for x, y in ((0.0, 0.0), (0.5, 0.0), (1.5, 0.0)):  # under, near, beyond 1 m
+        grid[spec.world_to_cell(x, y)] = 1.0
+    pts = occupied_points_near(grid, spec, POSE, radius=1.0, threshold=0.65, box=BOX)
+    np.testing.assert_allclose(pts, [[0.51, 0.01]])  # the cell centre nearest (0.5, 0)
+    assert occupied_points_near(grid * 0, spec, POSE, radius=1.0, threshold=0.65) is None
+
+
+@pytest.mark.parametrize("bad", [dict(margin=-0.1), dict(horizon=0.0), dict(step=math.nan),
+                                 dict(creep_fraction=0.0), dict(min_turn_fraction=2.0)])
+def test_config_is_checked(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        GuardConfig(**bad)
+
+
+def test_box_is_checked():
+    with pytest.raises(ValueError, match="box"):
+        SafetyGuard((0.2, -0.2, -0.1, 0.1))

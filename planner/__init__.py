@@ -3,11 +3,12 @@
 numpy/scipy, plus one numba kernel (the wavefront in ``planner.grid``):
 imports ``fusion`` for :class:`fusion.GridSpec` and its ``cached_njit``
 decorator only, never ``mujoco`` or ``sim``. Equations (13)–(16) refer to the paper, in the
-corrected forms of ``shared/MODEL.md`` (see ``docs/planner.md``).
+corrected forms of ``docs/model.md`` (see also ``docs/planner.md``).
 """
 
 from .coverage import coverage_waypoints
 from .descent import PlannerConfig, PlanResult, PlanStatus, plan, shortcut
+from .explore import ExploreConfig, FrontierExplorer, frontier_clusters, frontier_mask
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import (
@@ -28,8 +29,10 @@ from .guard import (
 from .metrics import clearance, path_metrics
 
 __all__ = [
+    "ExploreConfig",
     "FieldConfig",
     "FollowerConfig",
+    "FrontierExplorer",
     "GuardConfig",
     "PathFollower",
     "PlanResult",
@@ -46,6 +49,8 @@ __all__ = [
     "echo_arc_points",
     "footprint_distances",
     "free_for_robot",
+    "frontier_clusters",
+    "frontier_mask",
     "navigation_function",
     "nearest_reachable",
     "occupied_points_near",

@@ -1,0 +1,409 @@
+"""Frontier-based exploration on a live occupancy map (Yamauchi's nearest frontier).
+
+A *frontier* cell is a cell the map knows to be free (value below
+``free_threshold``) next to a cell whose state it does not know yet. Frontier cells
+are grouped into 8-connected clusters; clusters narrower than the robot are
+dropped (the robot cannot look through them). The explorer drives to the
+cluster whose nearest cell is nearest along the free space (a wavefront from
+the robot's cell, :func:`planner.navigation_function`), follows an A* path
+there (shortcut by line of sight, :func:`planner.shortcut`) with a
+pure-pursuit :class:`planner.PathFollower`, and replans as the map grows:
+every ``replan_every`` steps, when the target has been reached or is no
+longer a frontier, and when the :class:`planner.SafetyGuard` has vetoed
+``stuck_steps`` commands in a row.
+
+Unknown cells count as free for the planner (nav2's ``allow_unknown``):
+frontiers lie at the edge of the unknown, and a wall discovered on the way
+enters the map before the robot reaches it (the guard is the last line of
+defence). A target that could not be planned to, or that brought no progress
+for ``patience`` steps, is blacklisted within ``blacklist_radius``, as
+explore_lite does. Exploration ends when no reachable frontier is left.
+
+Only the map, the robot's pose and its latest scan steer the robot: nothing
+here can see a ground truth. Pure numpy and scipy, so it also runs on a real
+robot's data.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from ..fusion.types import GridSpec, SonarScan
+from .descent import shortcut
+from .field import FieldConfig, PotentialField
+from .follower import FollowerConfig, PathFollower
+from .freespace import clear_discs
+from .grid import astar, navigation_function
+from .guard import GuardConfig, SafetyGuard, echo_arc_points, occupied_points_near
+
+__all__ = ["ExploreConfig", "FrontierExplorer", "frontier_clusters", "frontier_mask"]
+
+_EIGHT = np.ones((3, 3), bool)
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """Settings of :class:`FrontierExplorer`.
+
+    Parameters
+    ----------
+    robot_radius : float
+        Inflation of the planning map (m, ≥ 0): the free space the robot's
+        centre may use. The robot's circumscribed radius lets it turn in place
+        anywhere on a path.
+    tight_radius : float, optional
+        A smaller inflation tried when no frontier is reachable at
+        ``robot_radius`` (e.g. the half-width plus the guard's margin: what must
+        fit through a door whose jambs the sonar blurs).
+    obstacle_threshold : float, default 0.65
+        Map values at or above this are obstacles.
+    free_threshold : float, default 0.45
+        Observed cells below this are known free (the unobserved value of the
+        Bayes and pignistic maps is ½).
+    min_frontier : float, optional
+        Smallest extent (m) of a frontier cluster worth visiting; default the
+        robot's diameter, ``2 · robot_radius``.
+    replan_every : int, default 10
+        Steps between regular replans.
+    reach_distance : float, default 0.3
+        A target closer than this (m) counts as reached.
+    patience : int, default 60
+        Steps without getting ``progress`` metres nearer the target before it
+        is blacklisted.
+    progress : float, default 0.2
+        See ``patience``.
+    stuck_steps : int, default 8
+        Consecutive guard vetoes after which the target is blacklisted and a
+        new plan made (no creep/back-off deadlock).
+    blacklist_radius : float, default 0.5
+        Frontier cells within this distance (m) of a blacklisted target are
+        ignored.
+    blacklist_resets : int, default 3
+        When only blacklisted frontiers are left, the blacklist is cleared and
+        they are tried again, at most this many times, before exploration ends.
+    """
+
+    robot_radius: float
+    tight_radius: float | None = None
+    obstacle_threshold: float = 0.65
+    free_threshold: float = 0.45
+    min_frontier: float | None = None
+    replan_every: int = 10
+    reach_distance: float = 0.3
+    patience: int = 60
+    progress: float = 0.2
+    stuck_steps: int = 8
+    blacklist_radius: float = 0.5
+    blacklist_resets: int = 3
+
+    def __post_init__(self) -> None:
+        for name in ("robot_radius", "reach_distance", "progress", "blacklist_radius"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"ExploreConfig.{name} must be finite and >= 0, got {v!r}")
+        if self.tight_radius is not None and not (math.isfinite(self.tight_radius)
+                                                  and self.tight_radius >= 0):
+            raise ValueError(f"ExploreConfig.tight_radius must be >= 0, got {self.tight_radius!r}")
+        if not (0.0 < self.free_threshold <= 0.5 < self.obstacle_threshold):
+            raise ValueError("ExploreConfig needs 0 < free_threshold <= 0.5 < obstacle_threshold")
+        if self.min_frontier is not None and not (math.isfinite(self.min_frontier)
+                                                  and self.min_frontier >= 0):
+            raise ValueError(f"ExploreConfig.min_frontier must be >= 0, got {self.min_frontier!r}")
+        if isinstance(self.blacklist_resets, bool) or not isinstance(self.blacklist_resets, int) \
+                or self.blacklist_resets < 0:
+            raise ValueError(f"ExploreConfig.blacklist_resets must be an integer >= 0, "
+                             f"got {self.blacklist_resets!r}")
+        for name in ("replan_every", "patience", "stuck_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"ExploreConfig.{name} must be an integer >= 1, got {v!r}")
+
+
+def frontier_mask(grid: np.ndarray, unknown: np.ndarray, *,
+                  free_threshold: float = 0.45) -> np.ndarray:
+    """Known-free cells (not unknown, ``grid < free_threshold``) with an unknown 8-neighbour.
+
+    ``unknown`` is the caller's: cells no sensor has observed, or whose
+    evidence is still almost vacuous (e.g. Dempster-Shafer ignorance m(Θ)
+    near 1: the faint edge of a sonar cone says next to nothing). Cells with
+    evidence both ways (a wall's blur) are not unknown, so walls are never
+    frontiers.
+    """
+    grid = np.asarray(grid)
+    unknown = np.asarray(unknown, dtype=bool)
+    if grid.shape != unknown.shape:
+        raise ValueError(f"grid {grid.shape} and unknown {unknown.shape} differ in shape")
+    known_free = ~unknown & (grid < free_threshold)
+    return known_free & ndimage.binary_dilation(unknown, structure=_EIGHT)
+
+
+def frontier_clusters(frontier: np.ndarray, spec: GridSpec,
+                      min_extent: float) -> list[np.ndarray]:
+    """8-connected frontier clusters whose bounding-box diagonal is at least ``min_extent``.
+
+    Each cluster is an ``(n, 2)`` int array of ``(row, col)`` cells.
+    """
+    labels, _ = ndimage.label(np.asarray(frontier, bool), structure=_EIGHT)
+    out = []
+    for k, sl in enumerate(ndimage.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        rr, cc = np.nonzero(labels[sl] == k)
+        rr, cc = rr + sl[0].start, cc + sl[1].start
+        extent = spec.resolution * math.hypot(rr.max() - rr.min() + 1, cc.max() - cc.min() + 1)
+        if extent >= min_extent:
+            out.append(np.column_stack([rr, cc]))
+    return out
+
+
+@dataclass
+class _Target:
+    xy: tuple[float, float]
+    best: float
+    since: int = 0
+    #: For an approach target, the frontier cells it was chosen to look at.
+    cluster: np.ndarray | None = None
+
+
+@dataclass
+class FrontierExplorer:
+    """Drive to the nearest reachable frontier until none is left: ``explorer.command(...)``.
+
+    Parameters
+    ----------
+    spec : GridSpec
+        Geometry of the maps it will be given.
+    config : ExploreConfig
+    footprint : (x_min, x_max, y_min, y_max)
+        The chassis box in the base frame (metres), for the safety guard.
+    follower_config : FollowerConfig, optional
+    guard_config : GuardConfig, optional
+        The safety guard's settings; None in ``guard`` turns it off.
+    guard : bool, default True
+    """
+
+    spec: GridSpec
+    config: ExploreConfig
+    footprint: tuple[float, float, float, float]
+    follower_config: FollowerConfig | None = None
+    guard_config: GuardConfig | None = None
+    guard: bool = True
+    #: Whether exploration has ended (no reachable frontier left).
+    done: bool = field(default=False, init=False)
+    #: The path being followed ((N, 2) world metres) or None.
+    path: np.ndarray | None = field(default=None, init=False)
+    #: Counters: plans made, targets blacklisted, guard vetoes.
+    stats: dict = field(default_factory=lambda: {"plans": 0, "blacklisted": 0, "guard": 0},
+                        init=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.spec, GridSpec):
+            raise ValueError(f"spec must be a GridSpec, got {type(self.spec).__name__}")
+        self._guard = SafetyGuard(self.footprint, self.guard_config) if self.guard else None
+        self._follower: PathFollower | None = None
+        self._target: _Target | None = None
+        self._blacklist: list[tuple[float, float]] = []
+        # Frontier cells given up on as a whole (their cluster was approached
+        # and still could not be reached).
+        self._ignored = np.zeros(self.spec.shape, bool)
+        self._since_plan = 0
+        self._vetoes = 0
+        self._resets = 0
+        cfg = self.config
+        self._min_frontier = (2.0 * cfg.robot_radius if cfg.min_frontier is None
+                              else cfg.min_frontier)
+        self._field_cfg = FieldConfig(robot_radius=cfg.robot_radius,
+                                      obstacle_threshold=cfg.obstacle_threshold)
+
+    @property
+    def target(self) -> tuple[float, float] | None:
+        """The frontier cell being driven to, or None."""
+        return None if self._target is None else self._target.xy
+
+    def command(self, pose, grid: np.ndarray, unknown: np.ndarray, *,
+                speed_limits: tuple[float, float],
+                scan: SonarScan | None = None) -> tuple[float, float]:
+        """Return ``(v, ω)`` for the robot at ``pose`` on the current map; ``(0, 0)`` once done.
+
+        Parameters
+        ----------
+        pose : (x, y, θ)
+        grid : (H, W) array
+            The live map, high = occupied (P(occupied) or BetP(o)).
+        unknown : (H, W) bool
+            Cells whose state the map does not know yet (see :func:`frontier_mask`).
+        speed_limits : (v_max, w_max)
+        scan : SonarScan, optional
+            The latest scan, for the safety guard.
+        """
+        if self.done:
+            return 0.0, 0.0
+        pose = np.asarray(pose, dtype=np.float64)
+        self._since_plan += 1
+        t = self._target
+        if t is not None:
+            d = math.hypot(t.xy[0] - pose[0], t.xy[1] - pose[1])
+            if d < t.best - self.config.progress:
+                t.best, t.since = d, 0
+            else:
+                t.since += 1
+            if t.since >= self.config.patience:
+                self._give_up()
+        if (self._follower is not None and self._follower.reached and self._target is not None
+                and self._target.cluster is not None):
+            self._retire(self._target)  # looked from close up: do not come back for it
+            self._target = None
+        if (self._follower is None or self._follower.reached
+                or self._since_plan >= self.config.replan_every
+                or self._vetoes >= self.config.stuck_steps):
+            if self._vetoes >= self.config.stuck_steps:
+                self._give_up()
+            self._replan(pose, grid, unknown)
+            if self.done:
+                return 0.0, 0.0
+        if self._follower is None:
+            v, omega = 0.0, speed_limits[1]  # sweep the sonar in place and look again
+        else:
+            v, omega = self._follower.command(pose)
+        if self._guard is not None:
+            cells = occupied_points_near(grid, self.spec, pose, radius=1.0,
+                                         threshold=self.config.obstacle_threshold,
+                                         box=self._guard.box)
+            vetoed = self._guard.filter(
+                pose, v, omega, speed_limits=speed_limits,
+                points=[(echo_arc_points(scan), 0.0), (cells, 0.5 * self.spec.resolution)])
+            if vetoed is not None:
+                v, omega = vetoed
+                self._vetoes += 1
+                self.stats["guard"] += 1
+            else:
+                self._vetoes = 0
+        return float(v), float(omega)
+
+    # ---------------------------------------------------------------- internals
+
+    def _give_up(self) -> None:
+        if self._target is not None:
+            self._retire(self._target)
+            self.stats["blacklisted"] += 1
+        self._target = None
+        self._follower = None
+        self._vetoes = 0
+
+    def _retire(self, target: _Target) -> None:
+        """Ignore from now on the frontier a target was for (a disc, or its whole cluster)."""
+        self._blacklist.append(target.xy)
+        if target.cluster is not None:
+            self._ignored[target.cluster[:, 0], target.cluster[:, 1]] = True
+
+    def _replan(self, pose: np.ndarray, grid: np.ndarray, unknown: np.ndarray) -> None:
+        cfg, spec = self.config, self.spec
+        self._since_plan = 0
+        self._vetoes = 0
+        self.stats["plans"] += 1
+        # The robot stands where it is: whatever the map says under it is blur.
+        start = (float(pose[0]), float(pose[1]))
+        plan_map = clear_discs(grid, spec, [start], cfg.robot_radius + 0.5 * spec.resolution,
+                               min(cfg.free_threshold, 0.5) - 0.05)
+        front = frontier_mask(plan_map, unknown, free_threshold=cfg.free_threshold)
+        clusters = frontier_clusters(front, spec, self._min_frontier)
+        found = None
+        fields = list(self._fields(plan_map))
+        choices = [(fld, self._nearest_frontier) for fld in fields]
+        # No frontier reachable: drive to the reachable cell nearest to one, to
+        # look again from close up (through a 25° cone a doorway seen from afar
+        # looks shut; close up the sonar sees through it).
+        choices += [(fld, self._approach_frontier) for fld in fields]
+        for fld, pick in choices:
+            target = pick(fld, clusters, start)
+            if target is None:
+                continue
+            path = astar(fld, spec, start, target[:2])
+            if path is not None and len(path) >= 2:
+                found = (target, shortcut(np.asarray(path, dtype=np.float64), fld))
+                break
+        if found is None:
+            if (self._blacklist or self._ignored.any()) and self._resets < cfg.blacklist_resets:
+                # Only blacklisted frontiers are left: the map has changed since
+                # they failed, so give them another chance, a bounded number of times.
+                self._blacklist.clear()
+                self._ignored[:] = False
+                self._resets += 1
+                self._replan(pose, grid, unknown)
+                return
+            self.done = True
+            self._follower, self.path, self._target = None, None, None
+            return
+        (tx, ty, cluster), path = found
+        if self._target is None or self._target.xy != (tx, ty):
+            self._target = _Target((tx, ty), math.hypot(tx - start[0], ty - start[1]),
+                                   cluster=cluster)
+        self.path = path
+        if self._follower is None:
+            self._follower = PathFollower(path, self.follower_config)
+        else:
+            self._follower.reset(path)
+
+    def _fields(self, plan_map: np.ndarray):
+        """Yield the planning fields to try: full inflation first, then the tight one."""
+        yield PotentialField(plan_map, self.spec, self._field_cfg)
+        tight = self.config.tight_radius
+        if tight is not None and tight < self.config.robot_radius:
+            yield PotentialField(plan_map, self.spec,
+                                 dataclasses.replace(self._field_cfg, robot_radius=tight))
+
+    def _approach_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
+        """Return the reachable cell nearest (straight line) to any unreachable frontier."""
+        cfg, spec = self.config, self.spec
+        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
+        # A cluster already approached once is not approached again (it is
+        # still a target if it has become reachable).
+        clusters = [c for c in clusters if not self._ignored[c[:, 0], c[:, 1]].all()]
+        if not clusters or not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
+            return None
+        dist = navigation_function(fld.free, spec, (r0, c0))
+        rr, cc = np.nonzero(np.isfinite(dist))
+        xs, ys = spec.cell_to_world(rr, cc)
+        keep = np.hypot(xs - start[0], ys - start[1]) >= cfg.reach_distance
+        for bx, by in self._blacklist:
+            keep &= np.hypot(xs - bx, ys - by) > cfg.blacklist_radius
+        if not keep.any():
+            return None
+        xs, ys, d = xs[keep], ys[keep], dist[rr[keep], cc[keep]]
+        cells = np.concatenate(clusters)
+        fx, fy = spec.cell_to_world(cells[:, 0], cells[:, 1])
+        owner = np.repeat(np.arange(len(clusters)), [len(c) for c in clusters])
+        gap, j = cKDTree(np.column_stack([fx, fy])).query(np.column_stack([xs, ys]))
+        i = int(np.argmin(gap + d))  # close to a frontier, and not far to drive
+        return float(xs[i]), float(ys[i]), clusters[int(owner[j[i]])]
+
+    def _nearest_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
+        """Return the reachable, not blacklisted frontier cell nearest along the free space."""
+        cfg, spec = self.config, self.spec
+        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
+        if not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
+            return None
+        dist = navigation_function(fld.free, spec, (r0, c0))
+        best = None
+        for cells in clusters:
+            d = dist[cells[:, 0], cells[:, 1]]
+            ok = np.isfinite(d)
+            if not ok.any():
+                continue
+            xs, ys = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
+            keep = np.hypot(xs - start[0], ys - start[1]) >= cfg.reach_distance
+            for bx, by in self._blacklist:
+                keep &= np.hypot(xs - bx, ys - by) > cfg.blacklist_radius
+            if not keep.any():
+                continue
+            i = int(np.argmin(np.where(keep, d[ok], np.inf)))
+            cand = (float(d[ok][i]), float(xs[i]), float(ys[i]))
+            if best is None or cand < best:
+                best = cand
+        return None if best is None else (best[1], best[2], None)

@@ -1,0 +1,138 @@
+"""planner.FrontierExplorer on synthetic worlds with an ideal range sensor (no MuJoCo).
+
+The robot is a unicycle integrated exactly; its sensor reveals every cell that
+a ray from the robot reaches within ``SENSE`` metres (72 rays), marking the
+first occupied cell it meets occupied and the cells before it free. The
+explorer sees only that map; the ground truth only scores: every free cell
+the robot can reach must end up observed, and the robot's centre must never
+come within its half-width of an occupied cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sonarsift.fusion import GridSpec
+from sonarsift.planner import (
+    ExploreConfig,
+    FrontierExplorer,
+    clearance_grid,
+    free_for_robot,
+    frontier_clusters,
+    frontier_mask,
+    reachable_component,
+)
+
+RES = 0.1
+SENSE = 2.5
+BOX = (-0.2, 0.15, -0.15, 0.15)  # chassis box in the base frame
+HALF_WIDTH = 0.15
+DT = 0.2
+LIMITS = (0.5, 1.5)
+
+
+def _rooms(rng: np.random.Generator) -> np.ndarray:
+    """A 10 m x 6 m floor split into 2-4 rooms by walls with one 1 m door each."""
+    h, w = 60, 100
+    occ = np.zeros((h, w), bool)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    n = int(rng.integers(2, 5))
+    xs = np.sort(rng.choice(np.arange(15, 85), size=n - 1, replace=False))
+    for i, x in enumerate(xs):
+        if i and x - xs[i - 1] < 12:
+            continue
+        occ[:, x] = True
+        door = int(rng.integers(5, h - 15))
+        occ[door:door + 10, x] = False
+    # a pillar in the first room
+    occ[28:31, 6:9] = True
+    return occ
+
+
+def _sense(truth, spec, pose, grid, seen):
+    x, y = pose[0], pose[1]
+    for a in np.linspace(-math.pi, math.pi, 72, endpoint=False):
+        t = np.arange(0.0, SENSE, RES / 3)
+        r, c = spec.world_to_cell(x + t * math.cos(a), y + t * math.sin(a), check=False)
+        ok = spec.in_bounds(r, c)
+        r, c = r[ok], c[ok]
+        hit = np.nonzero(truth[r, c])[0]
+        end = hit[0] if hit.size else len(r)
+        grid[r[:end], c[:end]] = 0.05
+        seen[r[:end], c[:end]] = True
+        if hit.size:
+            grid[r[end], c[end]] = 0.95
+            seen[r[end], c[end]] = True
+
+
+def _explore(truth, spec, start, steps=2500):
+    grid = np.full(spec.shape, 0.5, np.float32)
+    seen = np.zeros(spec.shape, bool)
+    ex = FrontierExplorer(spec, ExploreConfig(robot_radius=0.25, tight_radius=0.2), BOX)
+    pose = np.array(start, float)
+    clr = clearance_grid(truth, spec)
+    worst = math.inf
+    for _ in range(steps):
+        _sense(truth, spec, pose, grid, seen)
+        v, w = ex.command(pose, grid, ~seen, speed_limits=LIMITS)
+        if ex.done:
+            break
+        for _ in range(4):  # integrate in sub-steps
+            pose[0] += v * math.cos(pose[2]) * DT / 4
+            pose[1] += v * math.sin(pose[2]) * DT / 4
+            pose[2] += w * DT / 4
+            r, c = spec.world_to_cell(pose[0], pose[1])
+            worst = min(worst, clr[r, c])
+    return ex, seen, worst
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_explores_every_reachable_room_without_touching_a_wall(seed):
+    rng = np.random.default_rng(seed)
+    truth = _rooms(rng)
+    spec = GridSpec((0.0, 0.0), RES, truth.shape)
+    start = (0.55, 0.55, 0.0)
+    ex, seen, worst = _explore(truth, spec, start)
+    assert ex.done, ex.stats
+    reach = reachable_component(free_for_robot(truth, spec, HALF_WIDTH), spec, start[:2])
+    assert seen[reach].mean() >= 0.99
+    assert worst >= HALF_WIDTH - RES / 2  # the centre's cell keeps the half-width
+
+
+def test_frontier_mask_is_known_free_next_to_unknown():
+    grid = np.array([[0.1, 0.1, 0.5], [0.1, 0.9, 0.5], [0.1, 0.1, 0.1]], np.float32)
+    unknown = np.array([[0, 0, 1], [0, 0, 1], [0, 0, 0]], bool)
+    got = frontier_mask(grid, unknown, free_threshold=0.45)
+    want = np.array([[0, 1, 0], [0, 0, 0], [0, 1, 1]], bool)  # the 0.9 cell is no frontier
+    np.testing.assert_array_equal(got, want)
+
+
+def test_small_frontier_clusters_are_dropped():
+    spec = GridSpec((0.0, 0.0), 0.1, (10, 10))
+    front = np.zeros((10, 10), bool)
+    front[0, 0] = True  # one cell: diagonal 0.14 m
+    front[5, 2:8] = True  # six cells: 0.61 m
+    cl = frontier_clusters(front, spec, 0.3)
+    assert len(cl) == 1
+    assert len(cl[0]) == 6
+
+
+def test_nothing_left_to_explore_ends_at_once():
+    truth = np.zeros((20, 20), bool)
+    truth[[0, -1], :] = truth[:, [0, -1]] = True
+    spec = GridSpec((0.0, 0.0), 0.1, truth.shape)
+    grid = np.where(truth, 0.95, 0.05).astype(np.float32)
+    ex = FrontierExplorer(spec, ExploreConfig(robot_radius=0.2), BOX)
+    assert ex.command((1.0, 1.0, 0.0), grid, np.zeros_like(truth), speed_limits=LIMITS) == (0, 0)
+    assert ex.done
+
+
+@pytest.mark.parametrize("bad", [dict(robot_radius=-1.0), dict(robot_radius=0.2, patience=0),
+                                 dict(robot_radius=0.2, free_threshold=0.7),
+                                 dict(robot_radius=0.2, tight_radius=math.inf)])
+def test_config_is_checked(bad):
+    with pytest.raises(ValueError, match="ExploreConfig"):
+        ExploreConfig(**bad)

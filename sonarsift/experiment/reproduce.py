@@ -70,10 +70,12 @@ def reproduce(
     from .report import check_writable, reproduce_report, write_json, write_text
     from .survey import (
         choose_goal,
+        explore_radii,
         make_survey_world,
         plan_and_drive,
         run_survey,
         score_maps,
+        survey_metrics,
     )
 
     pre = get_preset(preset, no_echo=no_echo)
@@ -189,6 +191,7 @@ def reproduce(
             "survey_time_s": float(survey.trajectory[-1, 0]),
             "wall_survey_s": t_survey, "wall_total_s": t_total,
         },
+        "survey": survey_metrics(survey, explore_radii(world)[1]),
         "maps": map_scores,
         "paths": {k: {kk: vv for kk, vv in v.items() if kk not in ("path", "trajectory")}
                   for k, v in paths.items()},

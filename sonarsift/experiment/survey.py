@@ -33,6 +33,8 @@ __all__ = [
     "SurveyResult",
     "choose_goal",
     "drive_path",
+    "explore_budget",
+    "explore_radii",
     "get_preset",
     "make_survey_world",
     "map_for_planning",
@@ -41,6 +43,8 @@ __all__ = [
     "run_survey",
     "score_maps",
     "sonar_model_for",
+    "steering_map",
+    "survey_metrics",
     "survey_route",
 ]
 
@@ -82,7 +86,10 @@ class Preset:
     route_spacing : float
         Spacing of the coverage waypoints for scenes without a route, metres.
     max_survey_s : float
-        Simulated-time budget of the survey drive, seconds.
+        Simulated-time budget of a survey that follows a route, seconds.
+    explore_s_per_m2 : float
+        Time budget of an exploring survey per square metre of the map's
+        extent (see :func:`explore_budget`).
     max_drive_s : float
         Simulated-time budget of driving each planned path, seconds.
     noise : bool
@@ -93,7 +100,7 @@ class Preset:
         the ground truth judge the paths with the real robot.
     no_echo : {"free", "skip"}
         How the sonar inverse model uses a reading with no echo
-        (``fusion.SonarModel.no_echo``): MODEL.md's default "free" clears the
+        (``fusion.SonarModel.no_echo``): the default "free" clears the
         cone out to R_max at reduced weight; "skip" ignores the reading, the
         better choice when echoes are lost to specular reflection
         (``python -m sonarsift.benchmarks.study_no_echo``, docs/benchmarks.md).
@@ -107,6 +114,7 @@ class Preset:
     control_dt: float = 0.1
     route_spacing: float = 1.0
     max_survey_s: float = 600.0
+    explore_s_per_m2: float = 6.0
     max_drive_s: float = 120.0
     noise: bool = True
     plan_robot_radius: float = PLAN_ROBOT_RADIUS
@@ -123,7 +131,7 @@ class Preset:
             raise ValueError(f"preset stereo_every must be >= 1, got {self.stereo_every}")
         if not self.control_dt > 0:
             raise ValueError(f"preset control_dt must be > 0, got {self.control_dt}")
-        if not (self.max_survey_s > 0 and self.max_drive_s > 0):
+        if not (self.max_survey_s > 0 and self.max_drive_s > 0 and self.explore_s_per_m2 > 0):
             raise ValueError("preset time budgets must be > 0")
         if not self.route_spacing > 0:
             raise ValueError(f"preset route_spacing must be > 0, got {self.route_spacing}")
@@ -132,10 +140,10 @@ class Preset:
                 f"preset plan_robot_radius must be >= 0, got {self.plan_robot_radius}")
 
 
-# "fast" is what CI runs end to end (the issue allows about a minute on 2
-# cores; it takes ~10 s at the paper's 5 cm grid and full-size images, the
-# savings coming from a 0.2 s control step and stereo every 4th step, i.e.
-# every 0.8 s of driving); "tiny" keeps the test suite's sweeps short; "full"
+# "fast" is what CI runs end to end (it must stay well inside a minute on 2
+# cores at the paper's 5 cm grid and full-size images, the savings coming
+# from a 0.2 s control step and stereo every 4th step, i.e. every 0.8 s of
+# driving); "tiny" keeps the test suite's sweeps short; "full"
 # reads stereo 4x as often (every 0.2 s).
 PRESETS: dict[str, Preset] = {
     "full": Preset("full", resolution=0.05, camera_width=320, camera_height=240, stereo_every=2),
@@ -162,31 +170,20 @@ def get_preset(name: str, *, no_echo: str | None = None) -> Preset:
     return pre if no_echo is None else dataclasses.replace(pre, no_echo=no_echo)
 
 
-def _world_config(preset: Preset, seed: int):
-    """Build a ``sim.WorldConfig`` for ``preset`` (image size, noise)."""
+def _world_config(preset: Preset):
+    """Build a ``sim.WorldConfig`` for ``preset`` (image size, sensor noise).
+
+    The noise's seed is not part of the config: the world is reseeded with the
+    run's seed (``World.seed``) after it is built.
+    """
     from .. import sim
 
-    base = sim.WorldConfig()
-    names = {f.name for f in dataclasses.fields(base)}
-    changes: dict[str, Any] = {}
-    if "camera_width" in names:
-        changes["camera_width"] = preset.camera_width
-    if "camera_height" in names:
-        changes["camera_height"] = preset.camera_height
+    changes: dict[str, Any] = {"camera_width": preset.camera_width,
+                               "camera_height": preset.camera_height}
     if preset.noise:
-        # Mild, seeded sonar noise so that seeds differ; off in the world's defaults.
-        for key, value in (
-            ("range_sigma_rel", 0.01),
-            ("dropout_prob", 0.01),
-            ("specular_prob", 0.02),
-        ):
-            if key in names:
-                changes[key] = value
-        for key in ("noise_seed", "seed"):
-            if key in names:
-                changes[key] = int(seed)
-                break
-    return dataclasses.replace(base, **changes)
+        # Mild sonar noise so that seeds differ; off in the world's defaults.
+        changes.update(range_sigma_rel=0.01, dropout_prob=0.01, specular_prob=0.02)
+    return dataclasses.replace(sim.WorldConfig(), **changes)
 
 
 def make_survey_world(
@@ -218,7 +215,7 @@ def make_survey_world(
     """
     from .. import sim
 
-    config = _world_config(preset, seed)
+    config = _world_config(preset)
     world_seed = layout_seed if (scene == "random" and layout_seed is not None) else seed
     world = sim.make_world(scene, seed=world_seed, start=start, config=config)
     # The layout comes from layout_seed; the sensor noise always from this run's seed.
@@ -366,6 +363,82 @@ def _spread(lm) -> int:
     return len(np.unique(np.floor(pts[:, :2] / 0.25).astype(np.int64), axis=0))
 
 
+def explore_radii(world, guard_margin: float = 0.03) -> tuple[float, float]:
+    """Inflations the exploring robot plans with, from its chassis footprint.
+
+    First the circumscribed radius (it may turn in place anywhere on the
+    path), then the half-width plus the guard's margin and half a map cell
+    (what must fit through a door whose jambs the sonar blurs): the safety
+    guard checks the full footprint on every command.
+    """
+    x0, x1, y0, y1 = world.robot_footprint
+    full = math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
+    return full, 0.5 * float(y1 - y0) + guard_margin
+
+
+def survey_metrics(survey: SurveyResult, half_width: float) -> dict:
+    """How the survey went, scored on the ground truth (which never steered it).
+
+    ``coverage`` is the share of the reachable free space (ground-truth cells
+    with clearance ≥ ``half_width`` in the start's component) that some
+    sensor observed; ``track_min_clearance`` the smallest clearance (m) of the
+    driven track's centre on the ground truth.
+    """
+    from .. import planner
+
+    truth, spec = survey.truth, survey.spec
+    free = planner.free_for_robot(truth, spec, half_width)
+    reach = planner.reachable_component(free, spec, survey.start[:2])
+    observed = np.asarray(survey.mapper.observed("fused"), dtype=bool)
+    traj = survey.trajectory
+    track = traj[:, 1:3]
+    out = {
+        "mode": "explore" if "explore" in survey.settings else "route",
+        "time_s": float(traj[-1, 0] - traj[0, 0]),
+        "distance_m": float(np.hypot(*np.diff(track, axis=0).T).sum()) if len(track) > 1 else 0.0,
+        "collision": bool(survey.collided),
+        "finished": bool(survey.reached),
+        "coverage": float(observed[reach].mean()) if reach.any() else float("nan"),
+        "track_min_clearance": float(planner.clearance(track, truth, spec).min()),
+    }
+    if "explore" in survey.settings:
+        out.update({f"explore_{k}": v for k, v in survey.settings["explore"].items()})
+    return out
+
+
+def explore_budget(spec, preset: Preset) -> float:
+    """Simulated-time budget (s) of an exploring survey: ``explore_s_per_m2`` × map area.
+
+    The map's extent is what the user gives the robot (the grid it maps on),
+    not the free space, which the robot does not know. A single pass at
+    ~0.3 m/s that sees a 2 m wide band needs ~1.7 s/m²; turning at frontiers
+    and revisits make it several times that, hence the fast preset's 6 s/m².
+    Exploration usually ends earlier, when no reachable frontier is left.
+    """
+    h, w = spec.shape
+    return float(preset.explore_s_per_m2 * h * w * spec.resolution**2)
+
+
+#: Ignorance m(Θ) of the fused DS map at or above which an exploring survey
+#: counts a cell as unknown: below it, the evidence in the cell outweighs a
+#: tenth of the belief, which one sonar echo or free sweep exceeds.
+UNKNOWN_IGNORANCE = 0.9
+
+
+def steering_map(mapper) -> tuple[np.ndarray, np.ndarray]:
+    """Return the live map an exploring survey steers by and its unknown cells.
+
+    The fused Dempster-Shafer BetP(o) and the cells whose ignorance m(Θ) is
+    still at least :data:`UNKNOWN_IGNORANCE`. Both methods receive the same
+    measurements whichever map steers; DS is the one that says how much is
+    known in a cell, not only which way it leans.
+    """
+    from .. import fusion
+
+    m, _ = mapper.ds_fused()
+    return fusion.pignistic(m), m[..., 2] >= UNKNOWN_IGNORANCE
+
+
 def run_survey(
     world,
     preset: Preset,
@@ -375,6 +448,7 @@ def run_survey(
     progress: bool = True,
     settings: dict | None = None,
     desc: str = "survey",
+    explore: bool | None = None,
 ) -> SurveyResult:
     """Drive the survey route, mapping live and recording every measurement.
 
@@ -385,7 +459,11 @@ def run_survey(
     preset : Preset
         Grid resolution, stereo rate, control period and time budget.
     route : (N, 2), optional
-        Waypoints; the scene's survey route or coverage waypoints by default.
+        Waypoints to follow; by default the scene's own survey route.
+    explore : bool, optional
+        Explore with the robot's own sensors and map (frontier exploration,
+        :class:`planner.FrontierExplorer`) instead of following a route;
+        default: explore when no route is given and the scene ships none.
     keep_frames : bool
         Keep the stereo images in the recording.
     progress : bool
@@ -404,20 +482,36 @@ def run_survey(
     truth, spec = world.ground_truth(resolution=preset.resolution)
     truth = np.asarray(truth, dtype=bool)
     start = tuple(float(v) for v in world.pose())
-    if route is None:
+    if explore is None:
+        explore = route is None and world.survey_route() is None
+    if not explore and route is None:
         route = survey_route(world, truth, spec, start[:2], preset)
     mapper = fusion.Mapper(
         spec, sonar_model=sonar_model_for(world.config, preset.no_echo))
-    follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
+    if not explore:
+        follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
+        explorer = None
+        budget_s = preset.max_survey_s
+    else:
+        # No route: explore with the robot's own sensors and map (the ground
+        # truth above only scores the survey afterwards).
+        full, tight = explore_radii(world)
+        explorer = planner.FrontierExplorer(
+            spec, planner.ExploreConfig(robot_radius=full,
+                                        tight_radius=tight + 0.5 * spec.resolution),
+            world.robot_footprint)
+        follower = None
+        budget_s = explore_budget(spec, preset)
+    speed_limits = (float(world.config.max_linear_speed), float(world.config.max_angular_speed))
     scans, landmarks, frames, poses = [], [], [], []
     sample_frame, sample_lm, sample_spread = None, None, -1
     collided = False
-    n_steps = math.ceil(preset.max_survey_s / preset.control_dt)
+    n_steps = math.ceil(budget_s / preset.control_dt)
     bar = tqdm(total=n_steps, desc=desc, unit="step", disable=None if progress else True,
                leave=False)
     step = 0
     try:
-        while step < n_steps and not follower.reached:
+        while step < n_steps and not (follower.reached if explorer is None else explorer.done):
             pose = world.pose()
             t = float(world.time)
             poses.append((t, float(pose[0]), float(pose[1]), float(pose[2])))
@@ -433,7 +527,12 @@ def run_survey(
                     sample_frame, sample_lm, sample_spread = frame, lm, spread
                 if keep_frames:
                     frames.append(frame)
-            v, omega = follower.command(pose)
+            if explorer is None:
+                v, omega = follower.command(pose)
+            else:
+                live, unknown = steering_map(mapper)
+                v, omega = explorer.command(pose, live, unknown, speed_limits=speed_limits,
+                                            scan=scan)
             world.step(float(v), float(omega), duration=preset.control_dt)
             collided = collided or bool(world.collided())
             step += 1
@@ -457,10 +556,15 @@ def run_survey(
         all_settings.update(settings)
     recording = fusion.Recording(scans=scans, landmarks=landmarks, frames=frames,
                                  poses=traj, settings=all_settings)
+    if explorer is not None:
+        route = traj[:, 1:3]  # an exploring survey's route is the track it drove
+        all_settings["explore"] = {"budget_s": budget_s, **explorer.stats}
     return SurveyResult(
         mapper=mapper, recording=recording, truth=truth, spec=spec,
         route=np.asarray(route, dtype=np.float64), trajectory=traj, start=start,
-        collided=collided, reached=bool(follower.reached), n_scans=len(scans),
+        collided=collided,
+        reached=bool(follower.reached if explorer is None else explorer.done),
+        n_scans=len(scans),
         n_frames=len(landmarks), settings=all_settings, sample_frame=sample_frame,
         sample_landmarks=sample_lm,
     )
@@ -476,7 +580,7 @@ def map_for_planning(name: str, maps: dict[str, np.ndarray]) -> np.ndarray:
     """Return an occupancy-like map (high = obstacle) for planning on map ``name``.
 
     - ``bayes_*``: P(occupied) as it is.
-    - ``ds_sonar``, ``ds_sift``, ``ds_fused``: the pignistic BetP(o) (MODEL.md, Fig. 9).
+    - ``ds_sonar``, ``ds_sift``, ``ds_fused``: the pignistic BetP(o) (the paper's Fig. 9).
     - ``ds_m_o``: m_o read as P(occupied); cells without evidence (m_o = 0) look
       free, as the black region the paper plans in (Fig. 6).
     - ``ds_m_e``: 1 − m_e; cells without evidence count as obstacles (the robot

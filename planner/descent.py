@@ -89,10 +89,14 @@ class PlannerConfig:
         fraction of the distance walked in it.
     stall_steps : int, default 300
         Stalled when the lowest U seen has not dropped for this many steps.
-    smooth : bool, default False
+    smooth : bool, default True
         Post-process the path with :func:`shortcut` (loops cut, then greedy
-        line-of-sight shortcuts checked against the inflated obstacles). Off
-        by default so the path is the descent itself, as in the paper.
+        line-of-sight shortcuts checked against the inflated obstacles, so the
+        clearance is kept). On by default: a descent that escaped local minima
+        wanders (random walks, wavefront moves), and its raw length is no
+        measure of the route it found (``python -m
+        sonarsift.benchmarks.study_plan_length`` compares the settings against
+        A*). False gives the descent itself, as in the paper.
     """
 
     field: FieldConfig = field(default_factory=FieldConfig)
@@ -107,7 +111,7 @@ class PlannerConfig:
     oscillation_window: int = 20
     oscillation_tol: float = 0.1
     stall_steps: int = 300
-    smooth: bool = False
+    smooth: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.field, FieldConfig):
@@ -397,7 +401,7 @@ def plan(
 ) -> PlanResult:
     """Depth-first planning on a map: steepest descent of U (eqs. 13–16), escapes optional.
 
-    Follows F = −∇U of eq. (16), corrected per MODEL.md, in steps of
+    Follows F = −∇U of eq. (16), corrected (docs/model.md), in steps of
     ``config.step`` (see the module doc). Departures from the paper: the
     steps follow the interpolated force (not the cell neighbourhood); stalls
     are detected and named; with ``config.escape`` (default) they are escaped

@@ -134,7 +134,7 @@ def test_no_route_fails_fast(room):
 
 def test_budget_exhausted(room):
     m, spec = room
-    res = plan(m, spec, (1.0, 1.0), (9.0, 9.0), PlannerConfig(max_steps=10))
+    res = plan(m, spec, (1.0, 1.0), (9.0, 9.0), PlannerConfig(max_steps=10, smooth=False))
     assert res.status is PlanStatus.BUDGET_EXHAUSTED
     assert len(res.path) == 11
     np.testing.assert_allclose(np.hypot(*np.diff(res.path, axis=0).T), spec.resolution)
@@ -142,7 +142,8 @@ def test_budget_exhausted(room):
 
 def test_step_length(room):
     m, spec = room
-    res = plan(m, spec, (2.0, 2.0), (7.0, 2.0), PlannerConfig(step=0.25, tolerance=0.05))
+    res = plan(m, spec, (2.0, 2.0), (7.0, 2.0),
+               PlannerConfig(step=0.25, tolerance=0.05, smooth=False))
     assert res.reached
     steps = np.hypot(*np.diff(res.path, axis=0).T)
     assert np.all(steps <= 0.25 + 1e-12)
@@ -250,7 +251,7 @@ def test_smooth_cuts_escape_loops():
     m = u_trap(spec)
     occ = m > 0.5
     start, goal = (4.5, 5.0), (8.5, 5.0)
-    raw = plan(m, spec, start, goal)
+    raw = plan(m, spec, start, goal, PlannerConfig(smooth=False))
     smooth = plan(m, spec, start, goal, PlannerConfig(smooth=True))
     assert raw.reached
     assert smooth.reached

@@ -126,7 +126,7 @@ def run(quick: bool = False) -> list[dict]:
     env.reset(seed=0)
     for a in actions[:20]:  # warm-up: numba kernels, caches
         env.step(a)
-    env.unwrapped.map_metrics()  # warm-up: its first call imports scipy.stats (~0.6 s)
+    env.unwrapped.map_metrics()  # warm-up: its first call imports scipy.stats (slow)
     rate = _time_env(env, actions, repeats)
     world = env.unwrapped.world
     v_max, w_max = env.unwrapped.speed_limits

@@ -16,7 +16,7 @@ alone gets from the windowing, to separate that from numba's gain).
 ``ds_combine`` of two 400×400×3 grids is compared with ``np.copyto`` of the
 same number of bytes (both input grids into preallocated buffers).
 
-The fusion-stereo helper times SIFT in ``benchmarks/bench_stereo.py``.
+SIFT is timed in ``benchmarks/bench_stereo.py``.
 """
 
 from __future__ import annotations
@@ -146,7 +146,7 @@ def bench_combine(repeats: int) -> list[dict]:
 
 
 def run(quick: bool = False) -> list[dict]:
-    """All fusion-core timings (see the module docstring)."""
+    """All timings of the fusion grids (see the module docstring)."""
     repeats = 20 if quick else 200
     rows = bench_scan(False, repeats) + bench_scan(True, repeats) + bench_combine(repeats)
     return rows

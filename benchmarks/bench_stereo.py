@@ -1,4 +1,4 @@
-"""Speed of the SIFT stereo front end (issue 3: detect, match, triangulate <= 25 ms at 320x240).
+"""Speed of the SIFT stereo front end (target: detect, match, triangulate <= 25 ms at 320x240).
 
 The test pair is synthetic but office-like: a far wall (mildly textured, with
 flat painted panels that give SIFT nothing), a textured floor band and three

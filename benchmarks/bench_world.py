@@ -1,7 +1,7 @@
 """Speed of the simulated world: real-time factor with the sonar at 10 Hz, ms per stereo pair.
 
-Run ``python benchmarks/bench_world.py`` (``--quick`` for a short run). Targets
-(issue 2 §5): real-time factor >= 200 driving with the sonar ring read at 10 Hz
+Run ``python benchmarks/bench_world.py`` (``--quick`` for a short run). Targets:
+real-time factor >= 200 driving with the sonar ring read at 10 Hz
 and no rendering (reference: raw ``mj_step`` rate of the same model, as a real-time
 factor); <= 16 ms per 320x240 stereo pair with EGL on CPU (reference: one camera
 rendered by the same renderer).
@@ -20,7 +20,7 @@ from ._timing import main, median_time
 
 
 def run(quick: bool = False) -> list[dict]:
-    """Measure the world's speed; one dict per number (see CONTRACTS.md)."""
+    """Measure the world's speed; one dict per number (a row of ``sonarsift perf``)."""
     repeats = 3 if quick else 7
     sim_seconds = 2.0 if quick else 10.0
     results = []

@@ -16,9 +16,8 @@ out at a time:
 Each row: variant, fusion method, reached / collided / timed out, and the
 seeds that did not reach the goal.
 
-Run ``python -m sonarsift.benchmarks.study_autopilot`` (about 3 minutes per variant on 2
-cores with 30 tasks; ``--variants full no_guard``, ``--tasks 10``,
-``--guard-margin 0.05``).
+Run ``python -m sonarsift.benchmarks.study_autopilot`` (minutes per variant on 2 cores
+with 30 tasks; ``--variants full no_guard``, ``--tasks 10``, ``--guard-margin 0.05``).
 """
 
 from __future__ import annotations

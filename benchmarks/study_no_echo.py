@@ -2,11 +2,11 @@
 
 Drives the built-in office's survey route twice (world noise off, then on),
 maps the sonar scans into a Bayes grid at 5 cm with the two no-echo rules of
-``fusion.SonarModel`` ("free": MODEL.md's default clearing to R_max at reduced
+``fusion.SonarModel`` ("free": the default, clearing to R_max at reduced
 weight; "skip": ignore the reading) and scores each map against the ground
 truth over its observed cells.
 
-Run: ``python -m sonarsift.benchmarks.study_no_echo`` (about 20 s).
+Run: ``python -m sonarsift.benchmarks.study_no_echo``.
 """
 
 from __future__ import annotations

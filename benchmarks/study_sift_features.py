@@ -13,8 +13,8 @@ Brier score, AUC, occupied IoU and coverage (share of the free space seen).
 The time is measured in this run on this machine; everything else depends
 only on the frames, so it is the same on any machine.
 
-Run ``python -m sonarsift.benchmarks.study_sift_features`` (about two minutes with the
-default office plus 3 generated offices; ``--scenes 0`` for the office only).
+Run ``python -m sonarsift.benchmarks.study_sift_features`` (minutes, with the default
+office plus 3 generated offices; ``--scenes 0`` for the office only).
 """
 
 from __future__ import annotations

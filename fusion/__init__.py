@@ -2,8 +2,8 @@
 
 Pure numpy (OpenCV for the SIFT front end only): nothing here imports
 ``mujoco`` or ``sim``, so a real robot's logs feed it as well as the simulator.
-Equation numbers refer to the paper; ``shared/MODEL.md`` (mirrored in
-``docs/fusion.md``) gives the corrected forms implemented here.
+Equation numbers refer to the paper; ``docs/model.md`` gives the corrected
+forms implemented here, and ``docs/fusion.md`` the API.
 """
 
 from .bayes import BayesGrid
@@ -22,6 +22,7 @@ from .io import (
 )
 from .mapper import Mapper
 from .metrics import map_metrics
+from .rosbag import is_bag, read_bag, write_bag
 from .sonar import BeamEvidence, SonarModel, sonar_evidence, sonar_evidence_dense
 from .stereo import StereoConfig, detect_landmarks, landmark_evidence, landmarks_from_frame
 from .types import CellEvidence, GridSpec, Landmarks, SonarScan, StereoFrame
@@ -46,6 +47,7 @@ __all__ = [
     "ds_combine",
     "export_nav2",
     "import_nav2",
+    "is_bag",
     "landmark_evidence",
     "landmarks_from_frame",
     "load_maps",
@@ -53,10 +55,12 @@ __all__ = [
     "map_metrics",
     "pignistic",
     "plausibility",
+    "read_bag",
     "replay",
     "save_maps",
     "save_recording",
     "sonar_evidence",
     "sonar_evidence_dense",
     "threshold",
+    "write_bag",
 ]

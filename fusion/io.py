@@ -18,6 +18,13 @@ the destination folder first and is then ``os.replace``'d over the target
 (atomic on POSIX and Windows), so a crash or an error leaves either the old
 file or the new one, never half of one. Nothing here unpickles: ``.npz``
 files are opened with ``allow_pickle=False`` and object arrays are refused.
+
+Every reader checks its file against the documented layout and raises
+``ValueError`` naming the file for anything else, and none reads unbounded:
+an ``.npz`` member's dtype and shape come from its ``.npy`` header and are
+checked against the member's size (and the layout) before any data is read;
+a nav2 image's size comes from its header and is checked against the
+:class:`~fusion.types.GridSpec` size limit before its pixels are read.
 """
 
 from __future__ import annotations
@@ -25,12 +32,17 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import reprlib
+import stat
+import struct
+import warnings
 import zipfile
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import yaml
@@ -83,71 +95,230 @@ def _json_bytes(settings: Any, what: str) -> np.ndarray:
     return np.frombuffer(text.encode("utf-8"), dtype=np.uint8).copy()
 
 
-def _read_npz(path: str | os.PathLike, what: str) -> dict[str, np.ndarray]:
-    """Every array of an ``.npz``, read without pickle; any failure -> ValueError."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{what} file {path} does not exist")
-    with path.open("rb") as fh:
-        magic = fh.read(4)
-    if magic[:2] != b"PK":
-        # np.load would call anything that is neither npz nor npy "pickled data".
-        kind = "a pickle" if magic[:1] == b"\x80" else "not an .npz (zip) archive"
-        raise ValueError(f"cannot read {what} file {path}: it is {kind}")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            return {name: npz[name] for name in npz.files}
-    except ValueError as exc:
-        msg = str(exc)
-        if "pickle" in msg.lower():
-            msg = "it contains pickled Python objects, which are never loaded (allow_pickle=False)"
-        raise ValueError(f"cannot read {what} file {path}: {msg}") from exc
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, KeyError) as exc:
+# What np.savez / np.savez_compressed write; members stored any other way are
+# refused before anything is decompressed.
+_NPZ_METHODS = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
+# Deflate expands at most 1032:1 (a 258-byte match per two bits or so), so a
+# member declaring more is corrupt: refused before its size is allocated.
+_DEFLATE_MAX_RATIO = 1032
+# What zipfile, zlib and numpy's .npy reader raise on a truncated or corrupt
+# file (RuntimeError covers RecursionError from a header nested too deeply).
+_CORRUPT = (zipfile.BadZipFile, zlib.error, EOFError, OSError, KeyError, NotImplementedError,
+            RuntimeError, struct.error, OverflowError, SyntaxError, TypeError, ValueError)
+# Longest `format` string read (the real names have about twenty characters).
+_FORMAT_MAX_BYTES = 1024
+# "real": any integer or float type of at most 8 bytes (no bool, complex, longdouble).
+_REAL = "iuf"
+_UINT8 = "uint8"
+
+
+def _plain(dtype: np.dtype, kinds: str) -> bool:
+    """Whether ``dtype`` is a plain scalar type of one of ``kinds`` (or exactly uint8)."""
+    if dtype.names is not None or dtype.subdtype is not None:
+        return False
+    if kinds == _UINT8:
+        return dtype == np.uint8
+    return dtype.kind in kinds and dtype.itemsize <= 8
+
+
+def _kind_text(kinds: str) -> str:
+    return {_REAL: "an integer or float type", "iu": "an integer type",
+            "biu": "bool (or integers 0/1)", _UINT8: "uint8"}.get(kinds, kinds)
+
+
+@dataclass(frozen=True)
+class _Member:
+    """One array of an ``.npz``, known from its ``.npy`` header alone."""
+
+    info: zipfile.ZipInfo
+    shape: tuple[int, ...]
+    dtype: np.dtype
+
+
+def _corrupt(exc: BaseException) -> str:
+    return f"truncated or corrupt ({type(exc).__name__}: {exc})"
+
+
+def _member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str) -> _Member:
+    """Read and check one member's ``.npy`` header (never its data)."""
+    if info.compress_type not in _NPZ_METHODS:
         raise ValueError(
-            f"cannot read {what} file {path}: truncated or corrupt ({type(exc).__name__}: {exc})"
-        ) from exc
+            f"array {name!r} is stored with zip compression method {info.compress_type}; "
+            "only stored and deflated members (what numpy writes) are read"
+        )
+    if info.flag_bits & 0x1:
+        raise ValueError(f"array {name!r} is encrypted")
+    ratio = 1 if info.compress_type == zipfile.ZIP_STORED else _DEFLATE_MAX_RATIO
+    # The 64 bytes of slack: a stream of a few bytes (an empty array's) may
+    # expand by more than the asymptotic ratio.
+    if info.file_size > ratio * info.compress_size + 64:
+        raise ValueError(
+            f"array {name!r} claims {info.file_size:,} bytes from {info.compress_size:,} "
+            "compressed: truncated or corrupt"
+        )
+    try:
+        with zf.open(info) as fp:
+            version = np.lib.format.read_magic(fp)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(fp)
+            elif version == (2, 0):
+                shape, _, dtype = np.lib.format.read_array_header_2_0(fp)
+            else:
+                raise ValueError(f".npy format version {version} is not read (only 1.0 and 2.0)")
+            start = fp.tell()
+    except _CORRUPT as exc:
+        raise ValueError(f"array {name!r}: {_corrupt(exc)}") from exc
+    if dtype.hasobject:
+        raise ValueError(
+            f"array {name!r} contains pickled Python objects, which are never loaded "
+            "(allow_pickle=False)"
+        )
+    if any(d < 0 for d in shape):
+        raise ValueError(f"array {name!r} has a negative dimension {shape}: corrupt")
+    need = math.prod(shape) * dtype.itemsize
+    if info.file_size - start != need:
+        raise ValueError(
+            f"array {name!r} is {shape} {dtype} ({need:,} bytes) but its zip member holds "
+            f"{info.file_size - start:,} bytes of data: truncated or corrupt"
+        )
+    return _Member(info=info, shape=tuple(int(d) for d in shape), dtype=dtype)
 
 
-def _check_header(arrays: Mapping[str, np.ndarray], path, fmt: str, version: int) -> int:
-    what = f"{path}"
-    if "format" not in arrays or "version" not in arrays:
-        raise ValueError(f"{what} is not a {fmt} file (no 'format'/'version' arrays)")
-    name = arrays["format"]
-    text = name.item() if name.shape == () and name.dtype.kind in "US" else None
+class _Npz:
+    """An ``.npz`` opened for checked reading.
+
+    Opening reads every member's ``.npy`` header, not its data, and checks it
+    against the member's size, so a loader can check names, dtypes and shapes
+    before it allocates anything. Every failure is a ``ValueError`` without
+    the file name (the loaders add it).
+    """
+
+    def __init__(self, path: Path) -> None:
+        if not path.exists():
+            raise ValueError("file does not exist")
+        if not path.is_file():
+            raise ValueError("not a regular file")
+        try:
+            with path.open("rb") as fh:
+                magic = fh.read(4)
+        except OSError as exc:
+            raise ValueError(f"cannot open it: {exc}") from exc
+        if magic[:2] != b"PK":
+            # np.load would call anything that is neither npz nor npy "pickled data".
+            kind = "a pickle" if magic[:1] == b"\x80" else "not an .npz (zip) archive"
+            raise ValueError(f"it is {kind}")
+        try:
+            self._zip = zipfile.ZipFile(path)
+        except _CORRUPT as exc:
+            raise ValueError(_corrupt(exc)) from exc
+        try:
+            self.members: dict[str, _Member] = {}
+            for info in self._zip.infolist():
+                name = info.filename.removesuffix(".npy")
+                if name == info.filename:
+                    raise ValueError(f"member {info.filename!r} is not a .npy array")
+                if name in self.members:
+                    raise ValueError(f"array {name!r} appears twice")
+                self.members[name] = _member(self._zip, info, name)
+        except BaseException:
+            self._zip.close()
+            raise
+
+    def __enter__(self) -> _Npz:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._zip.close()
+
+    def check(self, name: str, kinds: str) -> _Member:
+        """Return member ``name``; ``ValueError`` unless its dtype is of ``kinds``."""
+        m = self.members[name]
+        if not _plain(m.dtype, kinds):
+            raise ValueError(f"{name!r} has dtype {m.dtype}, want {_kind_text(kinds)}")
+        return m
+
+    def read(self, name: str) -> np.ndarray:
+        """Read array ``name`` without pickle (its size already checked against its header)."""
+        m = self.members[name]
+        try:
+            with self._zip.open(m.info) as fp:
+                arr = np.lib.format.read_array(fp, allow_pickle=False)
+                rest = fp.read()  # reaching the end makes zipfile check the CRC
+        except MemoryError as exc:
+            nbytes = math.prod(m.shape) * m.dtype.itemsize
+            raise ValueError(f"array {name!r} ({nbytes:,} bytes) does not fit in memory") from exc
+        except _CORRUPT as exc:
+            raise ValueError(f"array {name!r}: {_corrupt(exc)}") from exc
+        if rest or arr.shape != m.shape or arr.dtype != m.dtype:
+            raise ValueError(f"array {name!r} changed while it was read: truncated or corrupt")
+        return arr
+
+
+def _load(path: str | os.PathLike, what: str, load):
+    """Run ``load(npz)`` on the opened file; every ValueError comes back naming the file."""
+    path = Path(path)
+    try:
+        with _Npz(path) as npz:
+            return load(npz)
+    except ValueError as exc:
+        msg = str(exc).removeprefix("recording: ")
+        raise ValueError(f"cannot load {what} {path}: {msg}") from exc
+
+
+def _check_names(npz: _Npz, fmt: str, allowed, required) -> None:
+    """Refuse missing required arrays and arrays the format does not define."""
+    missing = [k for k in required if k not in npz.members]
+    if missing:
+        raise ValueError(f"missing array(s) {', '.join(map(repr, missing))}")
+    extra = [k for k in npz.members if not allowed(k)]
+    if extra:
+        raise ValueError(
+            f"array(s) {', '.join(map(repr, sorted(extra)))} are not part of the {fmt} format"
+        )
+
+
+def _check_header(npz: _Npz, fmt: str, version: int) -> int:
+    if "format" not in npz.members or "version" not in npz.members:
+        raise ValueError(f"not a {fmt} file (no 'format'/'version' arrays)")
+    m = npz.members["format"]
+    if m.shape != () or m.dtype.kind not in "US" or m.dtype.itemsize > _FORMAT_MAX_BYTES:
+        raise ValueError(f"not a {fmt} file ('format' is {m.dtype} {m.shape}, want a string)")
+    text = npz.read("format").item()
     if isinstance(text, bytes):
         text = text.decode("utf-8", "replace")
     if text != fmt:
-        raise ValueError(f"{what} is not a {fmt} file (format {name!r})")
-    ver = arrays["version"]
-    if ver.dtype.kind not in "iu" or ver.shape != ():
-        raise ValueError(f"{what}: 'version' must be an integer scalar, got {ver.dtype}")
-    ver = int(ver)
+        raise ValueError(f"not a {fmt} file (format {text[:80]!r})")
+    m = npz.members["version"]
+    if m.shape != () or not _plain(m.dtype, "iu"):
+        raise ValueError(f"'version' must be an integer scalar, got {m.dtype} {m.shape}")
+    ver = int(npz.read("version"))
     if ver != version:
         newer = " (written by a newer sonarsift)" if ver > version else ""
         raise ValueError(
-            f"{what} is {fmt} version {ver}{newer}; this sonarsift reads version {version} only"
+            f"it is {fmt} version {ver}{newer}; this sonarsift reads version {version} only"
         )
     return ver
 
 
-def _settings_from(arrays: Mapping[str, np.ndarray], path, *, required: bool = True) -> dict:
-    raw = arrays.get("settings_json")
-    if raw is None:
-        if not required:
-            return {}
-        raise ValueError(f"{path}: missing array 'settings_json'")
+def _settings_from(npz: _Npz) -> dict:
+    """Decode ``settings_json``: UTF-8 JSON bytes (or a unicode scalar) holding an object."""
+    m = npz.members["settings_json"]
+    if not ((m.dtype == np.uint8 and len(m.shape) == 1)
+            or (m.dtype.kind == "U" and m.shape == ())):
+        raise ValueError(
+            f"'settings_json' has dtype {m.dtype} shape {m.shape}, want (n,) uint8 bytes of "
+            "UTF-8 JSON"
+        )
+    raw = npz.read("settings_json")
     try:
-        if raw.dtype == np.uint8:
-            text = raw.tobytes().decode("utf-8")
-        elif raw.dtype.kind == "U" and raw.shape == ():
-            text = str(raw)
-        else:
-            raise ValueError(f"dtype {raw.dtype}, want uint8 bytes")
+        text = raw.tobytes().decode("utf-8") if raw.dtype == np.uint8 else str(raw)
         settings = json.loads(text)
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise ValueError(f"{path}: 'settings_json' is not valid UTF-8 JSON ({exc})") from exc
+    except RecursionError as exc:
+        raise ValueError("'settings_json' nests too deeply to be read") from exc
+    except ValueError as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        raise ValueError(f"'settings_json' is not valid UTF-8 JSON ({exc})") from exc
     if not isinstance(settings, dict):
-        raise ValueError(f"{path}: 'settings_json' must hold a JSON object")
+        raise ValueError(f"'settings_json' must hold a JSON object, got {type(settings).__name__}")
     return settings
 
 
@@ -159,18 +330,55 @@ def _spec_arrays(spec: GridSpec) -> dict[str, np.ndarray]:
     }
 
 
-def _spec_from(arrays: Mapping[str, np.ndarray], path) -> GridSpec:
-    for key in ("spec_origin", "spec_resolution", "spec_shape"):
-        if key not in arrays:
-            raise ValueError(f"{path}: missing array {key!r}")
-    origin, res, shape = arrays["spec_origin"], arrays["spec_resolution"], arrays["spec_shape"]
-    if origin.shape != (2,) or res.shape != () or shape.shape != (2,) or shape.dtype.kind != "i":
-        raise ValueError(f"{path}: malformed grid spec arrays")
-    return GridSpec(
-        origin=(float(origin[0]), float(origin[1])),
-        resolution=float(res),
-        shape=(int(shape[0]), int(shape[1])),
-    )
+_SPEC_SCHEMA = {"spec_origin": (_REAL, (2,)), "spec_resolution": (_REAL, ()),
+                "spec_shape": ("iu", (2,))}
+
+
+def _spec_from(npz: _Npz) -> GridSpec:
+    for key, (kinds, shape) in _SPEC_SCHEMA.items():
+        m = npz.check(key, kinds)
+        if m.shape != shape:
+            raise ValueError(f"{key!r} has shape {m.shape}, want {shape}")
+    origin, res, shape = (npz.read(k) for k in _SPEC_SCHEMA)
+    # GridSpec checks the values: finite origin, resolution > 0, shape
+    # positive and within the grid-size limit.
+    return GridSpec(origin=(origin[0], origin[1]), resolution=res[()],
+                    shape=(int(shape[0]), int(shape[1])))
+
+
+def _check_dims(npz: _Npz, schema: Mapping[str, tuple[str, tuple[tuple, ...]]]) -> dict[str, int]:
+    """Check the dtype and shape of each present array of ``schema`` from its header.
+
+    A shape pattern holds ints (fixed sizes) and names (lengths that must
+    agree across arrays; ``"S+1"`` is one more than ``S``); a schema entry
+    lists alternative patterns. Returns the lengths found.
+    """
+    dims: dict[str, tuple[int, str]] = {}
+    for key, (kinds, patterns) in schema.items():
+        if key not in npz.members:
+            continue
+        m = npz.check(key, kinds)
+        pattern = next((p for p in patterns if len(p) == len(m.shape)), None)
+        if pattern is None or any(isinstance(w, int) and g != w
+                                  for g, w in zip(m.shape, pattern, strict=True)):
+            want = " or ".join(f"({', '.join(map(str, p))})" for p in patterns)
+            raise ValueError(f"{key!r} has shape {m.shape}, want {want}")
+        for got, want in zip(m.shape, pattern, strict=True):
+            if isinstance(want, int):
+                continue
+            base, _, plus = want.partition("+")
+            value = got - int(plus or 0)
+            if base in dims and dims[base][0] != value:
+                n, other = dims[base]
+                raise ValueError(
+                    f"{key!r} has shape {m.shape}, but {other!r} gives {base} = {n}: "
+                    "mismatched lengths"
+                )
+            if value < 0:
+                raise ValueError(f"{key!r} has shape {m.shape}, want ({want}, ...): "
+                                 "mismatched lengths")
+            dims.setdefault(base, (value, key))
+    return {k: v for k, (v, _) in dims.items()}
 
 
 # --------------------------------------------------------------------------- #
@@ -193,7 +401,7 @@ _YAW_TOL = 1e-9
 def _check_thresholds(occupied_thresh, free_thresh, where: str) -> tuple[float, float]:
     try:
         t_o, t_f = float(occupied_thresh), float(free_thresh)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{where}: occupied_thresh and free_thresh must be numbers") from exc
     if not (0.0 <= t_f < t_o <= 1.0):
         raise ValueError(
@@ -382,6 +590,53 @@ def export_nav2(
     return pgm_path, yaml_path
 
 
+# A map_server YAML is a few hundred bytes; a larger one is not a map YAML.
+_YAML_MAX_BYTES = 1 << 20
+# Most bytes a PGM header (magic, size, maxval and comments) may take.
+_PGM_HEADER_MAX = 1 << 16
+# An image file may hold at most this many bytes per pixel (16-bit RGBA is 8;
+# P2 text with generous spacing stays under 16) plus _IMAGE_SLACK of
+# metadata: a bigger file is refused before it is read.
+_IMAGE_BYTES_PER_PIXEL = 16
+_IMAGE_SLACK = 1 << 20
+# Formats whose header Pillow reads for the size before OpenCV decodes the
+# pixels (P5/P2 PGMs are parsed here).
+_IMAGE_FORMATS = ("PNG", "BMP", "JPEG", "TIFF", "GIF", "PPM", "WEBP")
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict = 2, 4, 4
+_REPR.maxstring = _REPR.maxother = 80
+
+
+def _short(value: Any) -> str:
+    """Return a bounded repr (a YAML value may be a huge or deeply shared structure)."""
+    return _REPR.repr(value)
+
+
+def _open_regular(path: Path, what: str) -> tuple[BinaryIO, int]:
+    """Open a regular file for reading and return it with its size.
+
+    Devices (``/dev/zero``), FIFOs and folders are refused before they are
+    opened: reading them would not end, block, or fail obscurely.
+    """
+    try:
+        st = path.stat()
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
+        raise ValueError(f"cannot read {what} {path}: {exc}") from exc
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{what} {path} is not a regular file")
+    try:
+        fh = path.open("rb")
+        st = os.fstat(fh.fileno())
+    except OSError as exc:
+        raise ValueError(f"cannot read {what} {path}: {exc}") from exc
+    if not stat.S_ISREG(st.st_mode):  # replaced between the two looks
+        fh.close()
+        raise ValueError(f"{what} {path} is not a regular file")
+    return fh, st.st_size
+
+
 def _pgm_tokens(data: bytes, pos: int, count: int) -> tuple[list[int], int]:
     """Read ``count`` whitespace-separated integers (skipping # comments) from ``pos``."""
     out: list[int] = []
@@ -397,57 +652,131 @@ def _pgm_tokens(data: bytes, pos: int, count: int) -> tuple[list[int], int]:
         while pos < n and data[pos : pos + 1].isdigit():
             pos += 1
         if start == pos:
-            raise ValueError("malformed PGM header")
+            if pos >= n:
+                raise ValueError("PGM header truncated" if count == 3 else "PGM raster truncated")
+            raise ValueError("malformed PGM header" if count == 3 else "malformed PGM raster")
         out.append(int(data[start:pos]))
     return out, pos
 
 
-def _read_pgm(data: bytes) -> tuple[np.ndarray, int]:
-    """Decode a P5 (binary) or P2 (ASCII) PGM; returns (image (H, W) int, maxval)."""
-    magic = data[:2]
-    (width, height, maxval), pos = _pgm_tokens(data, 2, 3)
+def _pgm_header(head: bytes, whole: bool) -> tuple[int, int, int, int]:
+    """``(width, height, maxval, raster offset)`` of a P5/P2 PGM from its first bytes.
+
+    ``whole`` says ``head`` is the entire file (else a header must end inside it).
+    """
+    if not (head[2:3].isspace() or head[2:3] == b"#"):
+        raise ValueError("malformed PGM header (no whitespace after the magic number)")
+    (width, height, maxval), pos = _pgm_tokens(head, 2, 3)
+    if pos >= len(head) and not whole:
+        raise ValueError(f"PGM header longer than {_PGM_HEADER_MAX} bytes")
     if width <= 0 or height <= 0 or not 0 < maxval < 65536:
         raise ValueError(f"bad PGM header: {width}x{height}, maxval {maxval}")
-    if magic == b"P5":
-        pos += 1  # exactly one whitespace byte ends the header
+    if pos < len(head) and not head[pos : pos + 1].isspace():
+        raise ValueError("malformed PGM header (no whitespace after maxval)")
+    return width, height, maxval, pos + 1  # exactly one whitespace byte ends the header
+
+
+def _pgm_raster(raster: bytes, p5: bool, width: int, height: int, maxval: int) -> np.ndarray:
+    """Decode a P5 (binary) or P2 (ASCII) raster into an (H, W) int64 image."""
+    if p5:
         dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
         need = width * height * dtype.itemsize
-        raster = data[pos : pos + need]
         if len(raster) < need:
             raise ValueError(f"PGM raster truncated: {len(raster)} of {need} bytes")
-        img = np.frombuffer(raster, dtype=dtype).reshape(height, width).astype(np.int64)
+        img = np.frombuffer(raster[:need], dtype=dtype).reshape(height, width).astype(np.int64)
     else:
-        vals, _ = _pgm_tokens(data, pos, width * height) if data[pos:].strip() else ([], pos)
+        vals, _ = _pgm_tokens(raster, 0, width * height) if raster.strip() else ([], 0)
         if len(vals) < width * height:
             raise ValueError("PGM raster truncated")
         img = np.asarray(vals, dtype=np.int64).reshape(height, width)
     if img.max(initial=0) > maxval:
         raise ValueError(f"PGM has pixel values above its maxval {maxval}")
-    return img, maxval
+    return img
 
 
-def _read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """Grey shade in [0, 1] per pixel (top row first) and an opacity mask or None."""
+def _image_size(fh: BinaryIO, path: Path) -> tuple[int, int]:
+    """``(width, height)`` of a non-PGM image from its header (Pillow reads only the header)."""
+    from PIL import Image  # Pillow comes with matplotlib; only its header parsers are used
+
+    fh.seek(0)
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"cannot read map image {path}: {exc}") from exc
-    if data[:2] in (b"P5", b"P2"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(fh, formats=_IMAGE_FORMATS) as im:
+                return im.size
+    except Image.DecompressionBombError as exc:
+        raise ValueError(f"map image {path} is too large to read: {exc}") from exc
+    except Exception as exc:  # Pillow's header parsers raise many types on bad input
+        raise ValueError(
+            f"map image {path} is neither a PGM (P5/P2) nor an image whose header can be "
+            f"read ({', '.join(_IMAGE_FORMATS)}): {type(exc).__name__}: {exc}"
+        ) from exc
+
+
+def _read_image(path: Path, make_spec) -> tuple[np.ndarray, np.ndarray | None, GridSpec]:
+    """Grey shade in [0, 1] per pixel (top row first), an opacity mask or None, and the grid.
+
+    The header is read first and ``make_spec(rows, cols)`` called (a
+    ``GridSpec``, which refuses a grid over the size limit), then only as many
+    bytes as the header implies.
+    """
+    fh, size = _open_regular(path, "map image")
+    with fh:
         try:
-            img, maxval = _read_pgm(data)
+            head = fh.read(_PGM_HEADER_MAX)
+        except OSError as exc:
+            raise ValueError(f"cannot read map image {path}: {exc}") from exc
+        if not head:
+            raise ValueError(f"map image {path} is empty")
+        p5 = head[:2] == b"P5"
+        if p5 or head[:2] == b"P2":
+            try:
+                width, height, maxval, start = _pgm_header(head, whole=len(head) >= size)
+            except ValueError as exc:
+                raise ValueError(f"map image {path} is not a valid PGM: {exc}") from exc
+        else:
+            width, height = _image_size(fh, path)
+            start = 0
+        try:
+            spec = make_spec(height, width)
+        except ValueError as exc:
+            raise ValueError(f"map image {path} is {width} x {height} pixels: {exc}") from exc
+        if p5:
+            need = width * height * (2 if maxval > 255 else 1)
+        else:
+            need = size - start
+            if need > _IMAGE_BYTES_PER_PIXEL * width * height + _IMAGE_SLACK:
+                raise ValueError(
+                    f"map image {path} is {size:,} bytes for {width} x {height} pixels, more "
+                    f"than {_IMAGE_BYTES_PER_PIXEL} bytes per pixel: not a map image"
+                )
+        try:
+            fh.seek(start)
+            data = fh.read(need)
+        except OSError as exc:
+            raise ValueError(f"cannot read map image {path}: {exc}") from exc
+    if p5 or head[:2] == b"P2":
+        try:
+            img = _pgm_raster(data, p5, width, height, maxval)
         except ValueError as exc:
             raise ValueError(f"map image {path} is not a valid PGM: {exc}") from exc
-        return img / float(maxval), None
+        return img / float(maxval), None, spec
     import cv2  # only for non-PGM images (PNG, BMP, ...), as map_server reads them too
 
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    try:
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        raise ValueError(f"map image {path} cannot be decoded: {exc}") from exc
     if img is None:
+        raise ValueError(f"map image {path} cannot be decoded by OpenCV")
+    if img.shape[:2] != (height, width):
         raise ValueError(
-            f"map image {path} is neither a PGM (P5/P2) nor an image OpenCV can decode"
+            f"map image {path} decodes to {img.shape[1]} x {img.shape[0]} pixels but its "
+            f"header says {width} x {height}"
         )
-    top = 65535.0 if img.dtype == np.uint16 else 255.0
     if img.dtype not in (np.uint8, np.uint16):
         raise ValueError(f"map image {path} has unsupported pixel type {img.dtype}")
+    top = 65535.0 if img.dtype == np.uint16 else 255.0
     alpha = None
     if img.ndim == 3:
         if img.shape[2] in (2, 4):
@@ -455,7 +784,42 @@ def _read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
             img = img[..., :-1]
         # Colour maps: the mean of the colour channels, as map_server does.
         img = img.mean(axis=2)
-    return img / top, alpha
+    return img / top, alpha, spec
+
+
+def _read_yaml(yaml_path: Path) -> dict:
+    fh, size = _open_regular(yaml_path, "map YAML")
+    with fh:
+        if size > _YAML_MAX_BYTES:
+            raise ValueError(
+                f"map YAML {yaml_path} is {size:,} bytes, more than a map YAML's "
+                f"{_YAML_MAX_BYTES:,}"
+            )
+        try:
+            data = fh.read(_YAML_MAX_BYTES + 1)
+        except OSError as exc:
+            raise ValueError(f"cannot read map YAML {yaml_path}: {exc}") from exc
+    if len(data) > _YAML_MAX_BYTES:
+        raise ValueError(f"map YAML {yaml_path} is more than {_YAML_MAX_BYTES:,} bytes")
+    try:
+        doc = yaml.safe_load(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"map YAML {yaml_path} is not UTF-8 text: {exc}") from exc
+    except (yaml.YAMLError, RecursionError, ValueError, TypeError, OverflowError) as exc:
+        # ValueError etc.: PyYAML's constructors on e.g. an impossible date.
+        raise ValueError(f"map YAML {yaml_path} is not valid YAML: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise ValueError(f"map YAML {yaml_path} must be a mapping of fields")
+    return doc
+
+
+def _yaml_number(value: Any, field: str, where: str) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{where}: {field} {value!r} is not a number")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{where}: {field} {_short(value)} is not a number") from exc
 
 
 def import_nav2(yaml_path: str | os.PathLike) -> tuple[np.ndarray, GridSpec]:
@@ -487,56 +851,51 @@ def import_nav2(yaml_path: str | os.PathLike) -> tuple[np.ndarray, GridSpec]:
     Raises
     ------
     ValueError
-        Missing or malformed fields, a resolution ≤ 0, thresholds out of
-        order, an unreadable image, or an origin yaw ≠ 0 (a rotated map does
-        not fit an axis-aligned :class:`GridSpec`; rotate the map instead).
+        Naming the YAML or the image: missing or malformed fields, a
+        resolution ≤ 0, thresholds out of order, an origin yaw ≠ 0 (a rotated
+        map does not fit an axis-aligned :class:`GridSpec`; rotate the map
+        instead), a file that is not a regular file, empty, truncated, larger
+        than its header implies or not decodable, or an image whose header
+        gives a grid over the size limit (:func:`~fusion.types.max_grid_cells`),
+        refused before its pixels are read.
     """
     yaml_path = Path(yaml_path)
-    try:
-        doc = yaml.safe_load(yaml_path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"cannot read map YAML {yaml_path}: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ValueError(f"map YAML {yaml_path} is not valid YAML: {exc}") from exc
-    if not isinstance(doc, dict):
-        raise ValueError(f"map YAML {yaml_path} must be a mapping of fields")
+    doc = _read_yaml(yaml_path)
     required = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
     missing = [key for key in required if key not in doc]
     if missing:
         raise ValueError(f"map YAML {yaml_path} lacks required field(s): {', '.join(missing)}")
     where = f"map YAML {yaml_path}"
     mode = doc.get("mode", "trinary")
-    if mode not in NAV2_MODES:
-        raise ValueError(f"{where}: mode must be one of {NAV2_MODES}, got {mode!r}")
-    try:
-        res = float(doc["resolution"])
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: resolution {doc['resolution']!r} is not a number") from exc
+    if not isinstance(mode, str) or mode not in NAV2_MODES:
+        raise ValueError(f"{where}: mode must be one of {NAV2_MODES}, got {_short(mode)}")
+    res = _yaml_number(doc["resolution"], "resolution", where)
     if not (math.isfinite(res) and res > 0):
-        raise ValueError(f"{where}: resolution must be > 0, got {doc['resolution']!r}")
+        raise ValueError(f"{where}: resolution must be > 0, got {_short(doc['resolution'])}")
     origin = doc["origin"]
-    try:
-        ox, oy, yaw = (float(v) for v in origin)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: origin must be [x, y, yaw], got {origin!r}") from exc
+    if not isinstance(origin, list) or len(origin) != 3:
+        raise ValueError(f"{where}: origin must be [x, y, yaw], got {_short(origin)}")
+    ox, oy, yaw = (_yaml_number(v, "origin", where) for v in origin)
     if not all(math.isfinite(v) for v in (ox, oy, yaw)):
-        raise ValueError(f"{where}: origin must be finite, got {origin!r}")
+        raise ValueError(f"{where}: origin must be finite, got {_short(origin)}")
     if abs(yaw) > _YAW_TOL:
         raise ValueError(
             f"{where}: origin yaw {yaw} is not supported (grids here are axis-aligned); "
             "rotate the map image and set yaw to 0"
         )
     negate = doc["negate"]
-    if negate not in (0, 1, True, False):
-        raise ValueError(f"{where}: negate must be 0 or 1, got {negate!r}")
+    if not isinstance(negate, (int, float)) or negate not in (0, 1):
+        raise ValueError(f"{where}: negate must be 0 or 1, got {_short(negate)}")
     t_o, t_f = _check_thresholds(doc["occupied_thresh"], doc["free_thresh"], where)
     image = doc["image"]
-    if not isinstance(image, str) or not image:
-        raise ValueError(f"{where}: image must be a file name, got {image!r}")
+    if not isinstance(image, str) or not image or "\0" in image:
+        raise ValueError(f"{where}: image must be a file name, got {_short(image)}")
     img_path = Path(image)
     if not img_path.is_absolute():
         img_path = yaml_path.parent / img_path
-    shade, opaque = _read_image(img_path)
+    shade, opaque, spec = _read_image(
+        img_path, lambda rows, cols: GridSpec(origin=(ox, oy), resolution=res, shape=(rows, cols))
+    )
 
     if mode == "raw":
         # map_server's raw mode uses the 8-bit value itself and ignores negate.
@@ -552,7 +911,6 @@ def import_nav2(yaml_path: str | os.PathLike) -> tuple[np.ndarray, GridSpec]:
         if opaque is not None and mode == "scale":
             prob = np.where(opaque, prob, 0.5)
     prob = np.ascontiguousarray(np.flipud(prob), dtype=np.float32)
-    spec = GridSpec(origin=(ox, oy), resolution=res, shape=prob.shape)
     return prob, spec
 
 
@@ -588,11 +946,25 @@ class SavedMaps:
     version: int
 
 
+# Layer names: ASCII letters, digits, "_" and "-" (no dots or slashes, so a
+# name is never a path and "layer.NAME" splits one way).
+_NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
+# Layer element types: bool and the integer and float types of at most 8 bytes.
+_LAYER_KINDS = "biuf"
+_LAYER_TYPES = "bool, int8-int64, uint8-uint64 or float16-float64"
+_MAPS_HEADER = ("format", "version", "settings_json", *_SPEC_SCHEMA)
+
+
 def _check_name(name: Any, what: str) -> str:
-    if not isinstance(name, str) or not name or not all(c.isalnum() or c in "_-" for c in name):
-        raise ValueError(f"{what} names must be non-empty and use only letters, digits, _ and -; "
-                         f"got {name!r}")
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
+        raise ValueError(f"{what} names must be non-empty and use only ASCII letters, digits, _ "
+                         f"and -; got {_short(name)}")
     return name
+
+
+def _check_layer_dtype(dtype: np.dtype, name: str, what: str) -> None:
+    if not _plain(dtype, _LAYER_KINDS):
+        raise ValueError(f"{what} {name!r} has dtype {dtype}; layers are {_LAYER_TYPES}")
 
 
 def save_maps(
@@ -614,8 +986,9 @@ def save_maps(
         The grid of every layer.
     layers : dict of str to ndarray
         E.g. ``Mapper.maps()`` plus ``"ds_masses"`` (H, W, 3). Names use
-        letters, digits, ``_`` and ``-``; arrays are numeric or bool, with
-        leading shape ``spec.shape``; saved bit for bit.
+        ASCII letters, digits, ``_`` and ``-``; arrays are bool, integers or
+        floats of at most 8 bytes (no complex, string, structured or object
+        arrays), with leading shape ``spec.shape``; saved bit for bit.
     settings : dict
         JSON-serialisable settings that produced the maps.
     compress : bool, default True
@@ -625,6 +998,12 @@ def save_maps(
     -------
     Path
         ``path``. The file appears only complete (temporary file + rename).
+
+    Raises
+    ------
+    ValueError
+        Bad names, dtypes or shapes, or settings that are not a JSON object;
+        nothing is written then.
     """
     path = Path(path)
     if not isinstance(spec, GridSpec):
@@ -640,8 +1019,7 @@ def save_maps(
     for name, layer in layers.items():
         _check_name(name, "save_maps: layer")
         arr = np.asarray(layer)
-        if arr.dtype.kind not in "biuf":
-            raise ValueError(f"save_maps: layer {name!r} has dtype {arr.dtype}, not numeric/bool")
+        _check_layer_dtype(arr.dtype, name, "save_maps: layer")
         if arr.shape[:2] != spec.shape:
             raise ValueError(
                 f"save_maps: layer {name!r} has shape {arr.shape}, want leading {spec.shape}"
@@ -651,24 +1029,44 @@ def save_maps(
     return path
 
 
+def _load_maps(npz: _Npz) -> SavedMaps:
+    version = _check_header(npz, MAPS_FORMAT, MAPS_VERSION)
+    _check_names(npz, MAPS_FORMAT, lambda k: k in _MAPS_HEADER or k.startswith(_LAYER_PREFIX),
+                 _MAPS_HEADER)
+    names = [k for k in npz.members if k.startswith(_LAYER_PREFIX)]
+    if not names:
+        raise ValueError("holds no layer ('layer.NAME' arrays)")
+    for key in names:  # everything checked from the headers before any layer is read
+        name = _check_name(key[len(_LAYER_PREFIX):], "layer")
+        _check_layer_dtype(npz.members[key].dtype, name, "layer")
+    spec = _spec_from(npz)
+    for key in names:
+        shape = npz.members[key].shape
+        if shape[:2] != spec.shape:
+            raise ValueError(f"layer {key[len(_LAYER_PREFIX):]!r} has shape {shape}, "
+                             f"grid is {spec.shape}")
+    settings = _settings_from(npz)
+    layers = {key[len(_LAYER_PREFIX):]: npz.read(key) for key in names}
+    return SavedMaps(spec=spec, layers=layers, settings=settings, version=version)
+
+
 def load_maps(path: str | os.PathLike) -> SavedMaps:
-    """Load a file written by :func:`save_maps`.
+    """Load a file written by :func:`save_maps`, checked against its documented layout.
+
+    Every array's dtype and shape is checked from its header before any
+    layer is read, so a corrupt or hostile file never makes it allocate more
+    than the file holds.
 
     Raises
     ------
     ValueError
-        The file is missing, truncated or corrupt, holds pickled objects, is
-        another format, or another format version.
+        Naming the file: missing, not a regular file, truncated or corrupt,
+        pickled objects, another format or format version, missing or unknown
+        arrays, wrong dtypes or shapes, a grid spec that is not valid or over
+        the grid-size limit, bad layer names, settings that are not a JSON
+        object.
     """
-    arrays = _read_npz(path, "saved-maps")
-    version = _check_header(arrays, path, MAPS_FORMAT, MAPS_VERSION)
-    spec = _spec_from(arrays, path)
-    settings = _settings_from(arrays, path)
-    layers = {k[len(_LAYER_PREFIX) :]: v for k, v in arrays.items() if k.startswith(_LAYER_PREFIX)}
-    for name, arr in layers.items():
-        if arr.shape[:2] != spec.shape:
-            raise ValueError(f"{path}: layer {name!r} has shape {arr.shape}, grid is {spec.shape}")
-    return SavedMaps(spec=spec, layers=layers, settings=settings, version=version)
+    return _load(path, "saved maps", _load_maps)
 
 
 # --------------------------------------------------------------------------- #
@@ -761,6 +1159,8 @@ class Recording:
             if not (np.all(np.isfinite(s.ranges)) and math.isfinite(s.aperture)
                     and math.isfinite(s.max_range)):
                 raise ValueError(f"recording: scans[{i}] has NaN or infinite values")
+            if np.any(s.ranges < 0):
+                raise ValueError(f"recording: scans[{i}] has negative ranges")
         if self.frames:
             shape = np.shape(self.frames[0].left)
             for i, f in enumerate(self.frames):
@@ -842,118 +1242,143 @@ _LANDMARK_KEYS = ("landmark_time", "landmark_camera", "landmark_offsets", "landm
                   "landmark_cov")
 _FRAME_KEYS = ("frame_time", "frame_intrinsics", "frame_baseline", "frame_left_pose",
                "frame_right_pose", "frame_left", "frame_right")
+_IMAGE_SHAPES = (("F", "H", "W"), ("F", "H", "W", 3))
+# Every array of a recording but the header: (dtype kinds, shape patterns);
+# named dimensions must agree across arrays ("S+1" is one more than S).
+_RECORDING_SCHEMA: dict[str, tuple[str, tuple[tuple, ...]]] = {
+    "poses": (_REAL, (("T", 4),)),
+    "scan_time": (_REAL, (("S",),)),
+    "scan_aperture": (_REAL, (("S",),)),
+    "scan_min_range": (_REAL, (("S",),)),
+    "scan_max_range": (_REAL, (("S",),)),
+    "scan_offsets": ("iu", (("S+1",),)),
+    "scan_ranges": (_REAL, (("N",),)),
+    "scan_poses": (_REAL, (("N", 3),)),
+    "scan_no_echo": ("biu", (("N",),)),
+    "landmark_time": (_REAL, (("L",),)),
+    "landmark_camera": (_REAL, (("L", 3),)),
+    "landmark_offsets": ("iu", (("L+1",),)),
+    "landmark_points": (_REAL, (("M", 3),)),
+    "landmark_cov": (_REAL, (("M", 3, 3),)),
+    "frame_time": (_REAL, (("F",),)),
+    "frame_intrinsics": (_REAL, (("F", 4),)),
+    "frame_baseline": (_REAL, (("F",),)),
+    "frame_left_pose": (_REAL, (("F", 4, 4),)),
+    "frame_right_pose": (_REAL, (("F", 4, 4),)),
+    "frame_left": (_UINT8, _IMAGE_SHAPES),
+    "frame_right": (_UINT8, _IMAGE_SHAPES),
+}
+_RECORDING_HEADER = ("format", "version", "settings_json")
 
 
-def _group(arrays: Mapping[str, np.ndarray], keys: tuple[str, ...], path) -> bool:
+def _group(npz: _Npz, keys: tuple[str, ...]) -> bool:
     """Whether a group of arrays is present; a partial group is an error."""
-    present = [k for k in keys if k in arrays]
+    present = [k for k in keys if k in npz.members]
     if present and len(present) != len(keys):
-        missing = [k for k in keys if k not in arrays]
-        raise ValueError(f"{path}: has {present[0]!r} but lacks {', '.join(missing)}")
+        missing = [k for k in keys if k not in npz.members]
+        raise ValueError(f"has {present[0]!r} but lacks {', '.join(missing)}")
     return bool(present)
 
 
-def _num(arrays, key: str, shape_tail: tuple[int, ...], path, n: int | None = None) -> np.ndarray:
-    arr = arrays[key]
-    if arr.dtype.kind not in "biuf":
-        raise ValueError(f"{path}: {key!r} has dtype {arr.dtype}, want a number type")
-    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
-        want = ("N", *shape_tail)
-        raise ValueError(f"{path}: {key!r} has shape {arr.shape}, want {want}")
-    if n is not None and arr.shape[0] != n:
-        raise ValueError(f"{path}: {key!r} has {arr.shape[0]} rows, mismatched length (want {n})")
-    return arr.astype(np.float64, copy=False) if arr.dtype.kind == "f" else arr
+def _floats(npz: _Npz, key: str) -> np.ndarray:
+    return npz.read(key).astype(np.float64)
 
 
-def _split(offsets: np.ndarray, key: str, count: int, total: int, path) -> np.ndarray:
-    if offsets.dtype.kind not in "iu" or offsets.shape != (count + 1,):
-        raise ValueError(
-            f"{path}: {key!r} must be {count + 1} integers (one more than the number of "
-            f"events), got {offsets.dtype} {offsets.shape}: mismatched lengths"
-        )
+def _split(npz: _Npz, key: str, total: int) -> np.ndarray:
+    offsets = npz.read(key)
+    if offsets.min() < 0 or offsets.max() > total:  # before an unsigned array is cast
+        raise ValueError(f"{key!r} must lie in [0, {total}] (the flat arrays' length), got "
+                         f"{offsets.min()}..{offsets.max()}: mismatched lengths")
     offsets = offsets.astype(np.int64)
     if offsets[0] != 0 or offsets[-1] != total or np.any(np.diff(offsets) < 0):
         raise ValueError(
-            f"{path}: {key!r} must rise from 0 to {total} (the flat arrays' length), "
+            f"{key!r} must rise from 0 to {total} (the flat arrays' length), "
             f"got {offsets[0]}..{offsets[-1]}: mismatched lengths"
         )
     return offsets
 
 
+def _events(kind: str, count: int, make) -> list:
+    """``[make(i) for i in range(count)]``, a ValueError naming the event that failed."""
+    out = []
+    for i in range(count):
+        try:
+            out.append(make(i))
+        except ValueError as exc:
+            raise ValueError(f"{kind} {i}: {exc}") from exc
+    return out
+
+
+def _load_recording(npz: _Npz) -> Recording:
+    _check_header(npz, RECORDING_FORMAT, RECORDING_VERSION)
+    _check_names(npz, RECORDING_FORMAT,
+                 lambda k: k in _RECORDING_HEADER or k in _RECORDING_SCHEMA, ("poses",))
+    groups = [_group(npz, keys) for keys in (_SCAN_KEYS, _LANDMARK_KEYS, _FRAME_KEYS)]
+    dims = _check_dims(npz, _RECORDING_SCHEMA)  # every dtype and length, before any data
+    if groups[2] and npz.members["frame_left"].shape != npz.members["frame_right"].shape:
+        raise ValueError(f"frame_left {npz.members['frame_left'].shape} != frame_right "
+                         f"{npz.members['frame_right'].shape}")
+    settings = _settings_from(npz) if "settings_json" in npz.members else {}
+    poses = _floats(npz, "poses")
+
+    scans: list[SonarScan] = []
+    if groups[0]:
+        t, aperture, rmin, rmax, ranges, tpose = (_floats(npz, k) for k in (
+            "scan_time", "scan_aperture", "scan_min_range", "scan_max_range", "scan_ranges",
+            "scan_poses"))
+        no_echo = npz.read("scan_no_echo")
+        if no_echo.dtype != bool:
+            if np.any((no_echo != 0) & (no_echo != 1)):
+                raise ValueError("'scan_no_echo' must be bool (or integers 0/1)")
+            no_echo = no_echo.astype(bool)
+        off = _split(npz, "scan_offsets", dims["N"])
+        _check_times(t, "scan")
+        scans = _events("scan", dims["S"], lambda i: SonarScan(
+            ranges=ranges[off[i]:off[i + 1]], poses=tpose[off[i]:off[i + 1]],
+            aperture=aperture[i], min_range=rmin[i], max_range=rmax[i],
+            no_echo=no_echo[off[i]:off[i + 1]], time=t[i]))
+
+    landmarks: list[Landmarks] = []
+    if groups[1]:
+        t, cam, pts, cov = (_floats(npz, k) for k in (
+            "landmark_time", "landmark_camera", "landmark_points", "landmark_cov"))
+        off = _split(npz, "landmark_offsets", dims["M"])
+        _check_times(t, "landmark")
+        landmarks = _events("landmark set", dims["L"], lambda i: Landmarks(
+            points=pts[off[i]:off[i + 1]], cov=cov[off[i]:off[i + 1]], camera=cam[i],
+            time=t[i]))
+
+    frames: list[StereoFrame] = []
+    if groups[2]:
+        t, intr, base, lpose, rpose = (_floats(npz, k) for k in (
+            "frame_time", "frame_intrinsics", "frame_baseline", "frame_left_pose",
+            "frame_right_pose"))
+        left, right = npz.read("frame_left"), npz.read("frame_right")
+        _check_times(t, "frame")
+        frames = _events("frame", dims["F"], lambda i: StereoFrame(
+            left=left[i], right=right[i], intrinsics=tuple(intr[i]), baseline=base[i],
+            left_pose=lpose[i], right_pose=rpose[i], time=t[i]))
+    return Recording(scans=scans, landmarks=landmarks, frames=frames, poses=poses,
+                     settings=settings)
+
+
 def load_recording(path: str | os.PathLike) -> Recording:
     """Load a recording written by :func:`save_recording` (or by hand, see docs/formats.md).
+
+    Every array's dtype and shape, and the lengths that must agree, are
+    checked from the headers before any data is read.
 
     Raises
     ------
     ValueError
-        Missing/truncated/corrupt file, pickled objects, wrong format or
-        version, missing arrays, mismatched lengths, non-monotonic timestamps,
-        NaN poses.
+        Naming the file: missing, not a regular file, truncated or corrupt,
+        pickled objects, wrong format or version, missing, unknown or partial
+        groups of arrays, wrong dtypes or shapes, mismatched lengths,
+        non-monotonic or non-finite timestamps, NaN or infinite values,
+        values out of range (aperture, ranges, baseline), settings that are
+        not a JSON object.
     """
-    arrays = _read_npz(path, "recording")
-    _check_header(arrays, path, RECORDING_FORMAT, RECORDING_VERSION)
-    settings = _settings_from(arrays, path, required=False)
-    if "poses" not in arrays:
-        raise ValueError(f"{path}: missing array 'poses'")
-    poses = _num(arrays, "poses", (4,), path).astype(np.float64)
-
-    scans: list[SonarScan] = []
-    if _group(arrays, _SCAN_KEYS, path):
-        t = _num(arrays, "scan_time", (), path)
-        s = t.shape[0]
-        aperture = _num(arrays, "scan_aperture", (), path, s)
-        rmin = _num(arrays, "scan_min_range", (), path, s)
-        rmax = _num(arrays, "scan_max_range", (), path, s)
-        ranges = _num(arrays, "scan_ranges", (), path)
-        n = ranges.shape[0]
-        tpose = _num(arrays, "scan_poses", (3,), path, n)
-        no_echo = arrays["scan_no_echo"]
-        if no_echo.shape != (n,) or no_echo.dtype.kind not in "biu":
-            raise ValueError(f"{path}: 'scan_no_echo' must be ({n},) bool, got "
-                             f"{no_echo.dtype} {no_echo.shape}: mismatched lengths")
-        off = _split(arrays["scan_offsets"], "scan_offsets", s, n, path)
-        _check_times(t, "scan")
-        for i in range(s):
-            a, b = off[i], off[i + 1]
-            scans.append(SonarScan(ranges=ranges[a:b], poses=tpose[a:b], aperture=aperture[i],
-                                   min_range=rmin[i], max_range=rmax[i],
-                                   no_echo=no_echo[a:b].astype(bool), time=t[i]))
-
-    landmarks: list[Landmarks] = []
-    if _group(arrays, _LANDMARK_KEYS, path):
-        t = _num(arrays, "landmark_time", (), path)
-        s = t.shape[0]
-        cam = _num(arrays, "landmark_camera", (3,), path, s)
-        pts = _num(arrays, "landmark_points", (3,), path)
-        cov = _num(arrays, "landmark_cov", (3, 3), path, pts.shape[0])
-        off = _split(arrays["landmark_offsets"], "landmark_offsets", s, pts.shape[0], path)
-        _check_times(t, "landmark")
-        for i in range(s):
-            a, b = off[i], off[i + 1]
-            landmarks.append(Landmarks(points=pts[a:b], cov=cov[a:b], camera=cam[i], time=t[i]))
-
-    frames: list[StereoFrame] = []
-    if _group(arrays, _FRAME_KEYS, path):
-        t = _num(arrays, "frame_time", (), path)
-        f = t.shape[0]
-        intr = _num(arrays, "frame_intrinsics", (4,), path, f)
-        base = _num(arrays, "frame_baseline", (), path, f)
-        lpose = _num(arrays, "frame_left_pose", (4, 4), path, f)
-        rpose = _num(arrays, "frame_right_pose", (4, 4), path, f)
-        left, right = arrays["frame_left"], arrays["frame_right"]
-        for key, img in (("frame_left", left), ("frame_right", right)):
-            if img.dtype != np.uint8 or img.ndim not in (3, 4) or img.shape[0] != f:
-                raise ValueError(f"{path}: {key!r} must be ({f}, H, W[, 3]) uint8, got "
-                                 f"{img.dtype} {img.shape}: mismatched lengths")
-        if left.shape != right.shape:
-            raise ValueError(f"{path}: frame_left {left.shape} != frame_right {right.shape}")
-        _check_times(t, "frame")
-        for i in range(f):
-            frames.append(StereoFrame(left=left[i], right=right[i], intrinsics=tuple(intr[i]),
-                                      baseline=float(base[i]), left_pose=lpose[i],
-                                      right_pose=rpose[i], time=t[i]))
-    return Recording(scans=scans, landmarks=landmarks, frames=frames, poses=poses,
-                     settings=settings)
+    return _load(path, "recording", _load_recording)
 
 
 def replay(rec: Recording, spec: GridSpec, *, stereo_from_frames: bool = False,
@@ -985,7 +1410,7 @@ def replay(rec: Recording, spec: GridSpec, *, stereo_from_frames: bool = False,
     fusion.Mapper
         The mapper after every event.
     """
-    from .mapper import Mapper  # fusion-core's module; imported here, not at load time
+    from .mapper import Mapper  # imported here, not at load time
 
     if not isinstance(rec, Recording):
         raise ValueError(f"replay: rec must be a Recording, got {type(rec).__name__}")

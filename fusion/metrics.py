@@ -1,7 +1,7 @@
 """How good is a map: scores of a probability grid against a ground-truth occupancy grid.
 
-The metrics are those of issue 6 (``sonarsift reproduce`` / ``sonarsift
-bench``), computed over the *observed* cells only, so a map is judged on
+The metrics are those ``sonarsift reproduce`` and ``sonarsift bench``
+report, computed over the *observed* cells only, so a map is judged on
 what its sensors saw, and ``coverage`` says how much that was. They are not
 paper equations (the paper compares maps by eye); see ``docs/benchmarks.md``
 for how to read them.
@@ -134,7 +134,8 @@ def map_metrics(
     if n_pos and n_neg:
         # Mann–Whitney: AUC = (R₊ − n₊(n₊+1)/2) / (n₊ n₋), R₊ the rank sum of
         # occupied cells with tied scores given their average rank.
-        # Imported here: scipy.stats costs ~0.5 s, half of `import fusion`.
+        # Imported here: scipy.stats is slow to import, and most users of
+        # fusion never score a map.
         from scipy.stats import rankdata
 
         ranks = rankdata(p, method="average")

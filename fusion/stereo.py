@@ -1,7 +1,7 @@
 """SIFT stereo front end: landmarks from a rectified pair, and their grid evidence.
 
-The paper gives no maths for this part; ``shared/MODEL.md`` (section "SIFT
-stereo to grid evidence") is the reference and is followed here:
+The paper gives no maths for this part; ``docs/model.md`` (section "SIFT
+stereo landmarks") states the model followed here:
 
 1. Detect and describe with ``cv2.SIFT_create`` on both images (grayscale).
 2. Match left to right by brute-force L2 nearest neighbours (the two nearest
@@ -14,8 +14,8 @@ stereo to grid evidence") is the reference and is followed here:
 4. Triangulate with the rectified pinhole model, ``Z = f_x b / d``,
    ``X = (u_L - c_x) Z / f_x``, ``Y = (v - c_y) Z / f_y`` (the disparity is
    measured along x, so depth uses ``f_x``), and propagate pixel noise through
-   the triangulation Jacobian, which gives ``σ_Z = Z² σ_d / (f b)`` along the
-   optical axis, as MODEL.md states.
+   the triangulation Jacobian, which gives ``σ_Z = Z² σ_d / (f_x b)`` along
+   the optical axis.
 5. Rotate points and covariances into the world with the left camera's
    world-from-camera pose (OpenCV optical frame: x right, y down, z forward).
 
@@ -87,7 +87,7 @@ class StereoConfig:
         are obstacles for a ground robot (the floor and the ceiling are not).
         Infinite bounds are allowed.
     sigma_d : float, default 0.5
-        Disparity noise σ_d, pixels (MODEL.md: ``σ_Z = Z² σ_d / (f b)``).
+        Disparity noise σ_d, pixels (giving ``σ_Z = Z² σ_d / (f_x b)``).
     sigma_px : float, default 0.5
         Keypoint position noise σ_u = σ_v of the left image, pixels (the
         lateral and vertical uncertainty of a landmark).
@@ -103,12 +103,11 @@ class StereoConfig:
         the strongest by DoG response are kept, the rest never described);
         0 means no cap. Describing the kept keypoints is about half of SIFT's
         cost, so the cap is the frame-time knob. The default is sized to the
-        25 ms budget for a 320×240 pair on 2 cores; each 100 keypoints more
-        cost about 2.5 ms a pair there and buy a little map quality
-        (``benchmarks/study_sift_features.py``, built-in office, fused maps:
-        AUC +0.006 and occupied IoU +0.009 at 500, +0.017 / +0.025 at 800),
-        while the SIFT-only map's Brier score gets slightly worse (the weaker
-        keypoints mismatch more). Raise it for larger images or a looser budget.
+        25 ms budget for a 320×240 pair on 2 cores; more keypoints cost time
+        and buy a little fused-map quality, while the SIFT-only map's Brier
+        score gets slightly worse (the weaker keypoints mismatch more);
+        ``python -m sonarsift.benchmarks.study_sift_features`` measures both
+        per cap. Raise it for larger images or a looser budget.
     contrast_threshold : float, default 0.04
         SIFT's ``contrastThreshold`` (OpenCV's default).
     octave_layers : int, default 3
@@ -242,8 +241,8 @@ def _detect_pair(gl: np.ndarray, gr: np.ndarray, cfg: StereoConfig):
     if not cfg.parallel:
         return sift_l.detectAndCompute(gl, None), sift_r.detectAndCompute(gr, None)
     # OpenCV releases the GIL, and SIFT's own parallel loops leave cores idle
-    # (octave set-up, keypoint filtering), so the two images overlap well:
-    # 0.7-0.85x the sequential time on 2 cores (benchmarks/bench_stereo.py).
+    # (octave set-up, keypoint filtering), so the two images overlap well
+    # (benchmarks/bench_stereo.py times the pair both ways).
     # SIFT is deterministic, so the result does not depend on this.
     future = _pool().submit(sift_l.detectAndCompute, gl, None)
     right = sift_r.detectAndCompute(gr, None)
@@ -283,8 +282,8 @@ def ratio_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[np.ndar
     dr = np.ascontiguousarray(dr, dtype=np.float32)
     # One BLAS thread: a multi-threaded product leaves OpenBLAS's workers
     # spinning for a while after it returns, and on 2 cores that spinning
-    # made the *next* frame's SIFT pair 12-17 ms slower (21 ms -> 33-39 ms,
-    # measured for numpy's and for cv2.gemm's OpenBLAS alike). The
+    # slows the *next* frame's SIFT pair (numpy's and cv2.gemm's OpenBLAS
+    # alike). The
     # row-constant |a|² does not change the ranking; it is added back below.
     with _blas().limit(limits=1):
         score = dl @ dr.T
@@ -343,12 +342,11 @@ def detect_landmarks(
 ) -> Landmarks:
     """Triangulate SIFT matches of a rectified stereo pair into world landmarks.
 
-    Implements the SIFT section of MODEL.md: Lowe's ratio test, gates on the
+    Implements the SIFT model of docs/model.md: Lowe's ratio test, gates on the
     epipolar row difference, the disparity bounds, ``Z <= z_max`` and the world
     height band, then ``Z = f_x b / d``, ``X = (u_L - c_x) Z / f_x``,
-    ``Y = (v_L - c_y) Z / f_y``. Departure: MODEL.md writes one focal length
-    ``f``; with ``f_x != f_y`` depth uses ``f_x`` (disparity is horizontal)
-    and ``Y`` uses ``f_y``.
+    ``Y = (v_L - c_y) Z / f_y``: with ``f_x != f_y`` depth uses ``f_x``
+    (disparity is horizontal) and ``Y`` uses ``f_y``.
 
     Parameters
     ----------
@@ -373,7 +371,7 @@ def detect_landmarks(
         World points, world covariances and the left camera centre. The
         covariance propagates ``diag(σ_px², σ_px², σ_d²)`` on ``(u_L, v_L, d)``
         through the triangulation Jacobian, so the optical-axis standard
-        deviation is ``σ_Z = Z² σ_d / (f_x b)`` (MODEL.md), then is rotated
+        deviation is ``σ_Z = Z² σ_d / (f_x b)``, then is rotated
         into the world (``R Σ Rᵀ``). ``Landmarks.empty(camera=...)`` if no
         keypoint or no match survives: that is not an error.
 
@@ -625,7 +623,7 @@ def _free_rays(
 def landmark_evidence(
     lm: Landmarks, spec: GridSpec, config: StereoConfig | None = None
 ) -> CellEvidence:
-    """Occupied and free grid evidence of one frame's landmarks (MODEL.md, SIFT section).
+    """Occupied and free grid evidence of one frame's landmarks (docs/model.md, SIFT section).
 
     Each landmark gives occupied evidence ``Φ_o = w_occupied · exp(-½ m²)``
     over its 2-D footprint, ``m`` the Mahalanobis distance under the (x, y)
@@ -657,7 +655,7 @@ def landmark_evidence(
 
     Notes
     -----
-    Departure (discretisation, not stated in MODEL.md): the Gaussian is
+    Discretisation: the Gaussian is
     evaluated at the point of each cell nearest to the landmark, not at the
     cell centre, so a footprint narrower than a cell (lateral σ is a few
     millimetres at 1 m) still marks the landmark's own cell at the peak

@@ -15,11 +15,153 @@ convention (x right, y down, z forward along the optical axis).
 
 from __future__ import annotations
 
+import math
+import numbers
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["CellEvidence", "GridSpec", "Landmarks", "SonarScan", "StereoFrame"]
+__all__ = [
+    "MAX_GRID_CELLS",
+    "MAX_GRID_CELLS_ENV",
+    "CellEvidence",
+    "GridSpec",
+    "Landmarks",
+    "SonarScan",
+    "StereoFrame",
+    "mapper_bytes_per_cell",
+    "max_grid_cells",
+]
+
+MAX_GRID_CELLS: int = 100_000_000
+"""Default limit on a :class:`GridSpec`'s cell count (rows × cols).
+
+Chosen from the robot's world, not from one scene: it admits a 100 m × 100 m
+building floor (a large office storey) at 1 cm cells, finer than anything the
+sensors resolve (the sonar model's range error ε is 10 cm and widens to one
+cell on finer grids; the presets map at 5 and 10 cm), and a generated
+building (at most 30 m × 30 m) at 1 cm stays an order of magnitude under it.
+What it stops is a mistyped resolution or a corrupt file asking for hundreds
+of GiB. Raise it with the environment variable :data:`MAX_GRID_CELLS_ENV`
+(read each time a grid is checked) or by assigning this attribute.
+"""
+
+MAX_GRID_CELLS_ENV = "SONARSIFT_MAX_GRID_CELLS"
+"""Environment variable that overrides :data:`MAX_GRID_CELLS` (a positive integer)."""
+
+
+def max_grid_cells() -> int:
+    """Return the grid-size limit in force (cells).
+
+    ``$SONARSIFT_MAX_GRID_CELLS`` if set, else :data:`MAX_GRID_CELLS`; read on
+    every call, so a change to either takes effect for the next grid.
+
+    Raises
+    ------
+    ValueError
+        If the environment variable is set but is not a positive integer, or
+        :data:`MAX_GRID_CELLS` was set to something else.
+    """
+    raw = os.environ.get(MAX_GRID_CELLS_ENV)
+    if raw is None or not raw.strip():
+        value = _whole(MAX_GRID_CELLS)
+        if value is None or value <= 0:
+            raise ValueError(
+                f"sonarsift.fusion.types.MAX_GRID_CELLS must be a positive integer, got "
+                f"{MAX_GRID_CELLS!r}"
+            )
+        return value
+    text = raw.strip()
+    try:
+        value = int(text)
+    except ValueError:
+        try:  # "1e9" is a fair way to write a big integer
+            number = float(text)
+        except ValueError:
+            number = math.nan
+        value = int(number) if math.isfinite(number) and number.is_integer() else 0
+    if value <= 0:
+        raise ValueError(f"{MAX_GRID_CELLS_ENV} must be a positive integer, got {raw!r}")
+    return value
+
+
+def _held_bytes(obj) -> int:
+    """Bytes of the arrays ``obj`` holds, directly or in its attributes' attributes."""
+    total = 0
+    for value in vars(obj).values():
+        if isinstance(value, np.ndarray):
+            total += value.nbytes
+        elif hasattr(value, "__dict__"):
+            total += sum(v.nbytes for v in vars(value).values() if isinstance(v, np.ndarray))
+    return total
+
+
+def mapper_bytes_per_cell() -> int:
+    """Return the bytes per cell a fresh ``fusion.Mapper`` holds, before any map is drawn.
+
+    Measured on a one-cell Mapper (which any limit admits), so it follows
+    whatever layers its Bayes and DS grids keep.
+    """
+    from .mapper import Mapper  # imported when needed: the mapper imports this module
+
+    return _held_bytes(Mapper(GridSpec((0.0, 0.0), 1.0, (1, 1))))
+
+
+def _gib(nbytes: int) -> str:
+    return f"{nbytes / 2**30:,.1f} GiB"
+
+
+def _check_grid_size(rows: int, cols: int) -> None:
+    cells = rows * cols
+    limit = max_grid_cells()
+    if cells > limit:
+        raise ValueError(
+            f"GridSpec shape ({rows}, {cols}) is {cells:,} cells, over the limit of {limit:,}: "
+            f"one float32 layer would take {_gib(4 * cells)} and a Mapper's grids "
+            f"{_gib(mapper_bytes_per_cell() * cells)}; use a coarser resolution or a smaller "
+            f"area, or raise the limit with the environment variable {MAX_GRID_CELLS_ENV}"
+        )
+
+
+def _real(value) -> float | None:
+    """``value`` as a float if it is a real number (Python or numpy, 0-d arrays too), else None.
+
+    Strings, bools and complex numbers are refused rather than coerced.
+    """
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return None
+    if isinstance(value, numbers.Real):
+        return float(value)
+    arr = np.asarray(value) if isinstance(value, np.ndarray) else None
+    if arr is None or arr.shape != () or arr.dtype.kind not in "iuf":
+        return None
+    return float(arr)
+
+
+def _whole(value) -> int | None:
+    """``value`` as an int if it is an integer (or an integral float), else None."""
+    if isinstance(value, (bool, np.bool_)):
+        return None
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "iu":
+        return int(value)
+    number = _real(value)
+    if number is None or not math.isfinite(number) or not number.is_integer():
+        return None
+    return int(number)
+
+
+def _pair(value) -> tuple | None:
+    """``value`` as a 2-tuple if it is a sequence (or 1-D array) of two items, else None."""
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        items = tuple(value)
+    except TypeError:
+        return None
+    return items if len(items) == 2 else None
 
 
 def _as_pose_array(value, n: int | None, name: str) -> np.ndarray:
@@ -43,7 +185,18 @@ class GridSpec:
     resolution : float
         Cell edge length, metres (> 0).
     shape : tuple of int
-        ``(rows, cols)``; rows run along +y, columns along +x.
+        ``(rows, cols)``; rows run along +y, columns along +x. At most
+        :func:`max_grid_cells` cells in all.
+
+    Raises
+    ------
+    ValueError
+        An origin that is not two finite numbers, a resolution that is not a
+        finite number > 0, a shape that is not two positive integers, or more
+        cells than :func:`max_grid_cells` allows (the message gives the size
+        in cells and bytes and how to raise the limit). Every grid in
+        sonarsift is allocated from a ``GridSpec``, so this one check bounds
+        them all.
 
     Examples
     --------
@@ -59,20 +212,25 @@ class GridSpec:
     shape: tuple[int, int]
 
     def __post_init__(self) -> None:
-        try:
-            ox, oy = (float(v) for v in self.origin)
-            rows, cols = (int(v) for v in self.shape)
-            res = float(self.resolution)
-        except (TypeError, ValueError) as exc:
+        origin = _pair(self.origin)
+        xy = None if origin is None else [_real(v) for v in origin]
+        if xy is None or None in xy or not all(math.isfinite(v) for v in xy):
             raise ValueError(
-                "GridSpec needs origin=(x, y), resolution=float and shape=(rows, cols)"
-            ) from exc
-        if not (np.isfinite(ox) and np.isfinite(oy)):
-            raise ValueError(f"GridSpec origin must be finite, got {self.origin!r}")
-        if not (np.isfinite(res) and res > 0):
-            raise ValueError(f"GridSpec resolution must be > 0, got {self.resolution!r}")
-        if rows <= 0 or cols <= 0 or rows != self.shape[0] or cols != self.shape[1]:
-            raise ValueError(f"GridSpec shape must be two positive integers, got {self.shape!r}")
+                f"GridSpec origin must be two finite numbers (x, y), got {self.origin!r}"
+            )
+        res = _real(self.resolution)
+        if res is None or not (math.isfinite(res) and res > 0):
+            raise ValueError(
+                f"GridSpec resolution must be a finite number > 0, got {self.resolution!r}"
+            )
+        shape = _pair(self.shape)
+        rc = None if shape is None else [_whole(v) for v in shape]
+        if rc is None or None in rc or min(rc) <= 0:
+            raise ValueError(
+                f"GridSpec shape must be two positive integers (rows, cols), got {self.shape!r}"
+            )
+        (ox, oy), (rows, cols) = xy, rc
+        _check_grid_size(rows, cols)
         object.__setattr__(self, "origin", (ox, oy))
         object.__setattr__(self, "resolution", res)
         object.__setattr__(self, "shape", (rows, cols))
@@ -81,14 +239,40 @@ class GridSpec:
     def from_bounds(
         cls, xmin: float, ymin: float, xmax: float, ymax: float, resolution: float
     ) -> GridSpec:
-        """Smallest grid of ``resolution`` covering the box, its origin at ``(xmin, ymin)``."""
-        if not (xmax > xmin and ymax > ymin):
-            raise ValueError(f"empty bounds ({xmin}, {ymin}) – ({xmax}, {ymax})")
-        if not resolution > 0:
-            raise ValueError(f"resolution must be > 0, got {resolution!r}")
-        cols = int(np.ceil((xmax - xmin) / resolution - 1e-9))
-        rows = int(np.ceil((ymax - ymin) / resolution - 1e-9))
-        return cls(origin=(xmin, ymin), resolution=resolution, shape=(rows, cols))
+        """Smallest grid of ``resolution`` covering the box, its origin at ``(xmin, ymin)``.
+
+        Raises
+        ------
+        ValueError
+            Bounds that are not finite numbers or enclose nothing, a
+            resolution that is not a finite number > 0, or a grid over the
+            size limit (:func:`max_grid_cells`).
+        """
+        box = [_real(v) for v in (xmin, ymin, xmax, ymax)]
+        if None in box or not all(math.isfinite(v) for v in box):
+            raise ValueError(
+                f"GridSpec.from_bounds: bounds must be finite numbers, got "
+                f"({xmin!r}, {ymin!r}) – ({xmax!r}, {ymax!r})"
+            )
+        x0, y0, x1, y1 = box
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"GridSpec.from_bounds: empty bounds ({x0}, {y0}) – ({x1}, {y1})")
+        res = _real(resolution)
+        if res is None or not (math.isfinite(res) and res > 0):
+            raise ValueError(
+                f"GridSpec.from_bounds: resolution must be a finite number > 0, got "
+                f"{resolution!r}"
+            )
+        ncols, nrows = (x1 - x0) / res - 1e-9, (y1 - y0) / res - 1e-9
+        if not (math.isfinite(ncols) and math.isfinite(nrows)):
+            # Too many cells to count in a float: far over any limit.
+            raise ValueError(
+                f"GridSpec.from_bounds: ({x0}, {y0}) – ({x1}, {y1}) at resolution {res} "
+                f"has more cells than a float can count, over the limit of "
+                f"{max_grid_cells():,} cells; use a coarser resolution or a smaller area"
+            )
+        cols, rows = math.ceil(ncols), math.ceil(nrows)
+        return cls(origin=(x0, y0), resolution=res, shape=(rows, cols))
 
     @property
     def extent(self) -> tuple[float, float, float, float]:

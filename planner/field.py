@@ -1,4 +1,4 @@
-"""The artificial potential field of eqs. (13)–(16), corrected per ``shared/MODEL.md``.
+"""The artificial potential field of eqs. (13)–(16), corrected as in ``docs/model.md``.
 
 A map (any of the fusion's layers: Bayes P(o), DS pignistic BetP, or a single
 mass layer) becomes obstacles by a threshold; the distance ρ to the nearest
@@ -61,7 +61,7 @@ class FieldConfig:
         η of eq. (15), repulsive gain (> 0), m².
     rho0 : float, default 0.75
         ρ0, influence radius of eq. (15), metres, measured from the inflated
-        obstacle boundary (MODEL.md: from the boundary, not the centre).
+        obstacle boundary (from the boundary, not the centre; docs/model.md).
     robot_radius : float, default 0.25
         Inflation radius, metres (≥ 0).
     obstacle_threshold : float, default 0.65
@@ -131,7 +131,7 @@ def as_map(map_, spec: GridSpec, name: str = "map") -> np.ndarray:
 
 
 class PotentialField:
-    """Potential field over a grid map, eqs. (13)–(16) corrected per MODEL.md.
+    """Potential field over a grid map, eqs. (13)–(16) corrected (docs/model.md).
 
     Parameters
     ----------
@@ -228,10 +228,10 @@ class PotentialField:
 
     @cached_property
     def U_rep(self) -> np.ndarray:
-        """Eq. (15), corrected per MODEL.md: ``½ η (1/ρ − 1/ρ0)²`` for 0 < ρ ≤ ρ0, 0 beyond ρ0.
+        """Eq. (15), corrected: ``½ η (1/ρ − 1/ρ0)²`` for 0 < ρ ≤ ρ0, 0 beyond ρ0.
 
-        ρ is measured from the inflated obstacle boundary (MODEL.md: ρ0 from
-        the boundary, not the centre). Departure: ``inf`` where ρ ≤ 0, which
+        ρ is measured from the inflated obstacle boundary (ρ0 from the
+        boundary, not the centre; docs/model.md). Departure: ``inf`` where ρ ≤ 0, which
         the paper leaves undefined (the robot's disc would touch an obstacle).
         """
         return self._urep_of_rho(self.distance)
@@ -291,7 +291,7 @@ class PotentialField:
 
     @cached_property
     def _grad_rep(self) -> tuple[np.ndarray, np.ndarray]:
-        # ∇U_rep = −η (1/ρ − 1/ρ0) ρ⁻² ∇ρ for ρ ≤ ρ0 (MODEL.md), ρ floored in
+        # ∇U_rep = −η (1/ρ − 1/ρ0) ρ⁻² ∇ρ for ρ ≤ ρ0 (docs/model.md), ρ floored in
         # the forbidden zone so the force stays finite there. Evaluated only on
         # the cells within ρ0 (it is 0 beyond), which is most of the cost saved.
         cfg = self.config

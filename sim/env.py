@@ -15,23 +15,29 @@ Physics/Task split, Gymnasium-Robotics' ``PointMaze`` style):
 No OpenGL context is opened before the first camera frame: the World's
 renderer is created lazily by ``World.stereo()``, which this module only calls
 from ``reset``/``step``/``render``. A vector env that forks its workers
-(``AsyncVectorEnv``'s default on Linux) therefore never inherits a GL context
-from a dummy env. A process forked *after* its parent opened a GL context
-cannot render at all (the driver's state is copied without its threads, and
-the first GL call blocks forever): such an env raises
-:class:`sim.GLUnavailableError` in ``reset`` instead of hanging
-(:func:`sonarsift.sim._gl.check_not_forked`).
+therefore never inherits a GL context from a dummy env. A process forked
+*after* its parent opened a GL context cannot render at all (the driver's
+state is copied without its threads, and the first GL call blocks forever):
+such an env raises :class:`sim.GLUnavailableError` in ``reset`` instead of
+hanging (:func:`sonarsift.sim._gl.check_not_forked`). ``gymnasium.make_vec``
+starts its workers safely (:mod:`sonarsift.sim.vector`).
+
+``close()`` drops the World (MuJoCo model, data and renderer); the next
+``reset()`` builds it again, so an env can be closed and reused, as
+Stable-Baselines3's ``check_env`` does.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import cv2
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium import spaces
 from scipy import ndimage
@@ -43,7 +49,7 @@ from .world import World, WorldConfig, make_world
 
 __all__ = ["OfficeNavEnv"]
 
-#: Number of transducers in the Pioneer-style sonar ring (issue 2).
+#: Number of transducers in the Pioneer-style sonar ring.
 N_SONARS = 16
 #: Bound on |x|, |y| and on goal offsets, metres. Finite bounds keep
 #: ``check_env`` quiet; no office scene is a kilometre across.
@@ -54,8 +60,11 @@ SAMPLE_MARGIN = 0.10
 #: Value of crop cells that fall off the map: "unknown" for both methods
 #: (P = ½, BetP of the vacuous mass = ½).
 UNKNOWN = 0.5
-#: Pixels per map cell in ``render()`` (top-down view).
+#: Pixels per metre of the top-down map in ``render()``.
 RENDER_PX_PER_M = 40.0
+#: Width of the white strip between the map and the camera view in ``render()``
+#: (one pixel more where that makes the frame's width even).
+RENDER_SEPARATOR_PX = 4
 
 _FUSION = ("bayes", "ds")
 _OPTION_KEYS = frozenset({"start", "goal"})
@@ -89,6 +98,118 @@ def _check_int(name: str, value: Any, *, low: int) -> int:
     return int(value)
 
 
+def _real_vector(name: str, value: Any, n: int, what: str) -> np.ndarray:
+    """Return ``value`` as a float64 vector of ``n`` finite real numbers.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, for anything else: strings, mappings, booleans,
+        complex or object values, another shape, NaN or infinity.
+    """
+    bad = f"{name} must be {what}, {n} finite real numbers"
+    if value is None or isinstance(value, str | bytes | Mapping):
+        raise ValueError(f"{bad}; got {value!r}")
+    # A bool among numbers would silently become 0 or 1 in the array.
+    if isinstance(value, Sequence) and any(isinstance(v, bool | np.bool_) for v in value):
+        raise ValueError(f"{bad}; got booleans in {value!r}")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nesting, unconvertible objects
+        raise ValueError(f"{bad}; got {value!r}") from exc
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{bad}; got {value!r} (dtype {arr.dtype})")
+    if arr.shape != (n,):
+        raise ValueError(f"{bad}; got shape {arr.shape}")
+    out = arr.astype(np.float64)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{bad}; got {out.tolist()}")
+    return out
+
+
+def _check_seed(seed: Any) -> int | None:
+    """``seed`` as a Python int >= 0 (numpy integers accepted), or None."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
+def _read_options(options: Any) -> dict[str, Any]:
+    """Check ``reset``'s options before anything changes.
+
+    Returns
+    -------
+    dict
+        ``{"start": s, "goal": g}``: None (draw it), ``"default"`` (the
+        scene's own) or a float64 vector (3 for the start, 2 for the goal).
+        Whether a given point lies on the map and in free space depends on the
+        scene and is checked later (:meth:`OfficeNavEnv._check_point`).
+    """
+    if options is None:
+        return {"start": None, "goal": None}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(repr(k) for k in options if k not in _OPTION_KEYS)
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {', '.join(unknown)}; known: 'start', 'goal'")
+    out: dict[str, Any] = {}
+    for key, n, what in (("start", 3, "(x, y, theta)"), ("goal", 2, "(x, y)")):
+        value = options.get(key)
+        if value is None or (isinstance(value, str) and value == "default"):
+            out[key] = value
+        elif isinstance(value, str):
+            raise ValueError(f"options[{key!r}] {value!r}: the only name known is 'default'")
+        else:
+            out[key] = _real_vector(f"options[{key!r}]", value, n, what)
+    return out
+
+
+def compose_frame(map_image: np.ndarray, camera_image: np.ndarray) -> np.ndarray:
+    """Put the camera view beside the map, scaled to the map's height, in an even-sized frame.
+
+    Video encoders (H.264 in 4:2:0, what ``RecordVideo`` writes and most
+    players expect) need even widths and heights: the white separator grows
+    by one pixel where the width would be odd, and a white row is added below
+    an odd-height map. The map keeps its pixels (top left), so the env's
+    drawing coordinates stay valid.
+
+    Parameters
+    ----------
+    map_image : (H, W, 3) uint8
+    camera_image : (h, w, 3) or (h, w) uint8
+
+    Returns
+    -------
+    (H', W', 3) uint8
+        ``H' = H + H % 2`` and ``W' = W + separator + round(w·H/h)``, both even.
+    """
+    map_image = np.asarray(map_image, dtype=np.uint8)
+    camera = np.asarray(camera_image, dtype=np.uint8)
+    if camera.ndim == 2:
+        camera = cv2.cvtColor(camera, cv2.COLOR_GRAY2RGB)
+    h, w = map_image.shape[:2]
+    cam_w = max(1, round(camera.shape[1] * h / camera.shape[0]))
+    cam = cv2.resize(camera, (cam_w, h), interpolation=cv2.INTER_AREA)
+    sep = RENDER_SEPARATOR_PX + (w + RENDER_SEPARATOR_PX + cam_w) % 2
+    frame = np.full((h + h % 2, w + sep + cam_w, 3), 255, np.uint8)
+    frame[:h, :w] = map_image
+    frame[:h, w + sep:] = cam
+    return frame
+
+
+@dataclasses.dataclass(frozen=True)
+class _Grid:
+    """The ground truth of one scene and what start and goal draws need from it."""
+
+    truth: np.ndarray  # bool occupancy
+    spec: GridSpec
+    clearance: np.ndarray  # metres from each cell centre to the nearest obstacle cell
+    labels: np.ndarray  # connected components of the cells with clearance > robot radius
+
+
 class OfficeNavEnv(gym.Env):
     r"""Drive a Pioneer-like robot to a goal in an office while mapping it with sonar and stereo.
 
@@ -107,13 +228,15 @@ class OfficeNavEnv(gym.Env):
     the current map + a path follower): running it is the paper's pipeline
     end to end. An env that renders (SIFT, camera images, ``render()``)
     in a process forked after its parent opened a GL context raises
-    :class:`sim.GLUnavailableError` from ``reset`` instead of hanging; use
-    ``AsyncVectorEnv(..., context="forkserver")`` there (``docs/env.md``).
+    :class:`sim.GLUnavailableError` from ``reset`` instead of hanging;
+    ``gymnasium.make_vec`` starts its workers safely (``docs/env.md``).
 
     ## Action Space
 
     ``Box(-1, 1, (2,), float32)``, scaled to the robot's speed limits from
-    ``WorldConfig``; values outside [-1, 1] are clipped.
+    ``WorldConfig``; values outside [-1, 1] are clipped. Anything but two
+    finite real numbers (another shape, complex, boolean or non-numeric
+    values, NaN, infinity) is a ``ValueError``.
 
     | Num | Action                         | Min | Max | Unit after scaling              |
     |-----|--------------------------------|-----|-----|---------------------------------|
@@ -165,10 +288,23 @@ class OfficeNavEnv(gym.Env):
     reachable), the sensor-noise seed and, for ``scene="random"``, a new
     layout seed. ``options={"start": (x, y, θ), "goal": (x, y)}`` fixes either
     or both; ``"default"`` for either takes the scene's own
-    (``World.default_start`` / ``World.default_goal``). A given start or goal
-    within ``robot_radius`` of an obstacle or off the map is a ``ValueError``.
-    The maps start empty (unknown); the first scan (and stereo frame, with
+    (``World.default_start`` / ``World.default_goal``); None or a missing key
+    draws it. A ``ValueError`` naming the option refuses anything else: an
+    unknown key, ``options`` that is not a dict, a value that is not that
+    many finite real numbers (strings other than ``"default"``, dicts,
+    booleans, complex numbers, NaN), ``"default"`` for a scene without one, a
+    point off the map or within ``robot_radius`` of an obstacle, a start
+    where the robot touches something. A refused reset leaves the env as it
+    was (the episode in progress goes on, ``np_random`` unchanged). The maps
+    start empty (unknown); the first scan (and stereo frame, with
     ``use_sift``) is taken at reset.
+
+    ## Closing
+
+    ``close()`` releases the World (MuJoCo model and data) and the renderer's
+    GL context; calling it again does nothing. The env can be reused:
+    ``reset()`` builds the World again (``step()`` and ``render()`` before
+    that are a ``RuntimeError``).
 
     ## Episode End
 
@@ -311,11 +447,9 @@ class OfficeNavEnv(gym.Env):
         # Episode state; the World is built on the first reset (no MuJoCo
         # model, and above all no GL context, in the constructor).
         self._world: World | None = None
-        self._closed = False
+        self._grid: _Grid | None = None  # kept across close(): the scene is unchanged
         self._truth: np.ndarray | None = None
         self._spec: GridSpec | None = None
-        self._clearance: np.ndarray | None = None
-        self._labels: np.ndarray | None = None
         self._mapper: fusion.Mapper | None = None
         self._goal = np.zeros(2)
         self._steps = 0
@@ -333,34 +467,49 @@ class OfficeNavEnv(gym.Env):
     # ------------------------------------------------------------------ API
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start an episode; see the class docstring's *Starting State*."""
-        self._check_open()
-        super().reset(seed=seed)
-        options = {} if options is None else dict(options)
-        unknown = set(options) - _OPTION_KEYS
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: 'start', 'goal'")
+        """Start an episode; see the class docstring's *Starting State*.
+
+        Also the way back after :meth:`close`: the World is built again.
+
+        Raises
+        ------
+        ValueError
+            A bad ``seed`` or option (naming it), or a start or goal off the
+            map or too near an obstacle. The env is then left as it was: the
+            episode in progress (if any) goes on, ``np_random`` is untouched.
+        sim.GLUnavailableError
+            The env renders and no GL context can be made here (e.g. in a
+            process forked after its parent rendered).
+        """
+        seed = _check_seed(seed)
+        wanted = _read_options(options)
         if self._needs_gl:
             _gl.check_not_forked()  # fail here, not hang in the first render
-        world_seed = int(self.np_random.integers(2**31 - 1))
-        self._prepare_world(world_seed)
-        assert self._world is not None
-        assert self._spec is not None
-        for attempt in range(20):
-            start, goal = self._task(options)
-            try:
-                self._world.reset(start)
-                break
-            except ValueError:
-                # The grid misses geoms thinner than a cell (a 3 cm desk panel
-                # between cell centres), so a drawn start can still touch one:
-                # draw again (the World checks real contacts). A given start
-                # that touches something is the caller's error.
-                if options.get("start") is not None or attempt == 19:
-                    raise
+        rng, rng_seed = self._np_random, self._np_random_seed
+        rng_state = None if rng is None else rng.bit_generator.state
+        try:
+            super().reset(seed=seed)
+            world_seed = int(self.np_random.integers(2**31 - 1))
+            world, grid = self._world_for(world_seed)
+            start, goal = self._place(world, grid, wanted)
+        except BaseException:
+            # Gymnasium keeps the generator in these two attributes; put back
+            # the old one, in its old state, so a refused reset changes nothing.
+            self._np_random, self._np_random_seed = rng, rng_seed
+            if rng is not None:
+                rng.bit_generator.state = rng_state
+            raise
+        if world is not self._world:
+            if self._world is not None:
+                self._world.close()
+            self._world = world
+        else:
+            world.seed(world_seed)
+        self._grid = grid
+        self._truth, self._spec = grid.truth, grid.spec
         self._goal = goal
         kw = {} if self._t_o is None else {"t_o": self._t_o}
-        self._mapper = fusion.Mapper(self._spec, sonar_model=self._sonar_model, **kw)
+        self._mapper = fusion.Mapper(grid.spec, sonar_model=self._sonar_model, **kw)
         self._steps = 0
         self._episode += 1
         self._landmarks = []
@@ -375,11 +524,18 @@ class OfficeNavEnv(gym.Env):
         return self._observation(), info
 
     def step(self, action):
-        """Apply one action for ``control_dt`` seconds, sense, map, and score."""
-        self._check_open()
-        if self._world is None:
-            raise RuntimeError("OfficeNavEnv.step() called before reset()")
+        """Apply one action for ``control_dt`` seconds, sense, map, and score.
+
+        Raises
+        ------
+        ValueError
+            ``action`` is not 2 finite real numbers.
+        RuntimeError
+            Before the first :meth:`reset`, or after :meth:`close` until the next one.
+        """
+        self._check_episode("step")
         a = self._check_action(action)
+        assert self._world is not None
         self._world.step(float(a[0]) * self._v_max, float(a[1]) * self._w_max,
                          duration=self._control_dt)
         self._steps += 1
@@ -419,23 +575,37 @@ class OfficeNavEnv(gym.Env):
             the ground-truth outline (blue), the sonar cones and their echoes
             (green / red), the landmarks of the last stereo frames (orange), the
             planned path (magenta), the goal (cyan) and the robot (yellow), with
-            the left camera image beside it. ``None`` without a render mode.
+            the left camera image beside it (:func:`compose_frame`). H and W
+            are even, and fixed for a scene. ``None`` without a render mode.
+
+        Raises
+        ------
+        RuntimeError
+            Before the first :meth:`reset`, or after :meth:`close` until the next one.
         """
-        self._check_open()
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
             return None
-        if self._world is None:
-            raise RuntimeError("OfficeNavEnv.render() called before reset()")
+        self._check_episode("render")
         return self._draw()
 
     def close(self) -> None:
-        """Release the World and its renderer (GL context). Safe to call twice."""
+        """Release the World: its MuJoCo model and data, and its renderer's GL context.
+
+        Safe to call any number of times. The env stays usable: :meth:`reset`
+        builds a World again and starts a new episode; :meth:`step` and
+        :meth:`render` need that reset first.
+        """
         if self._world is not None:
             self._world.close()
             self._world = None
         self._mapper = None
-        self._closed = True
+        self._scan = None
+        self._frame = None
+        self._frame_step = -1
+        self._landmarks = []
+        self._map_cache = None
+        self.planned_path = None
 
     # ------------------------------------------------------------ accessors
 
@@ -451,12 +621,12 @@ class OfficeNavEnv(gym.Env):
 
     @property
     def last_scan(self) -> SonarScan | None:
-        """The sonar scan of the latest step (``fusion.SonarScan``; None before the first reset)."""
+        """The sonar scan of the latest step (``fusion.SonarScan``; None before a reset)."""
         return self._scan
 
     @property
     def mapper(self) -> fusion.Mapper | None:
-        """The episode's :class:`fusion.Mapper` (both methods' grids)."""
+        """The episode's :class:`fusion.Mapper` (both methods' grids; None before a reset)."""
         return self._mapper
 
     @property
@@ -571,95 +741,108 @@ class OfficeNavEnv(gym.Env):
 
     # ------------------------------------------------------------- internals
 
-    def _check_open(self) -> None:
-        if self._closed:
-            raise RuntimeError("OfficeNavEnv is closed; create a new env to keep going")
+    def _check_episode(self, what: str) -> None:
+        if self._world is None:
+            raise RuntimeError(
+                f"OfficeNavEnv.{what}() needs an episode: call reset() first "
+                "(after close(), reset() starts a new one)")
 
     def _check_action(self, action) -> np.ndarray:
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"action must be a numeric array of shape (2,), got {action!r}") from exc
-        if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,) (v, omega), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
+        a = _real_vector("action", action, 2, "(v, omega)")
         return np.clip(a, -1.0, 1.0)
 
-    def _prepare_world(self, world_seed: int) -> None:
-        """Build (or reuse) the World, reseeding its sensor noise from ``world_seed``."""
-        fresh = self._world is None or self._scene == "random"
-        if not fresh:
-            self._world.seed(world_seed)
-            return
-        if self._world is not None:
-            self._world.close()
-            self._world = None
-        self._world = make_world(self._scene, seed=world_seed, config=self._config)
-        if self._truth is None or self._scene == "random":
-            truth, spec = self._world.ground_truth(resolution=self._res)
-            self._truth = np.asarray(truth, dtype=bool)
-            self._spec = spec
-            # Clearance of every cell to the nearest obstacle, metres (cell centres).
-            self._clearance = ndimage.distance_transform_edt(~self._truth) * spec.resolution
-            ok = self._clearance > self._robot_radius
-            self._labels, _ = ndimage.label(ok, structure=np.ones((3, 3), bool))
+    def _world_for(self, world_seed: int) -> tuple[World, _Grid]:
+        """Return the World and ground truth for the next episode: the current or new ones.
 
-    def _check_point(self, name: str, xy) -> None:
-        assert self._spec is not None
-        assert self._clearance is not None
+        A new World (the first reset, after :meth:`close`, every reset of a
+        random scene) is not installed here: :meth:`reset` does that once the
+        episode's start has been placed in it.
+        """
+        if self._world is not None and self._scene != "random":
+            assert self._grid is not None
+            return self._world, self._grid
+        world = make_world(self._scene, seed=world_seed, config=self._config)
+        if self._grid is not None and self._scene != "random":
+            return world, self._grid
+        truth, spec = world.ground_truth(resolution=self._res)
+        truth = np.asarray(truth, dtype=bool)
+        clearance = ndimage.distance_transform_edt(~truth) * spec.resolution
+        labels, _ = ndimage.label(clearance > self._robot_radius,
+                                  structure=np.ones((3, 3), bool))
+        return world, _Grid(truth=truth, spec=spec, clearance=clearance, labels=labels)
+
+    def _place(self, world: World, grid: _Grid, wanted: Mapping[str, Any]):
+        """Choose the start and goal and put the robot at the start; undo on failure."""
+        reused = world is self._world
+        # World.reset overwrites the physics state of the episode in progress:
+        # keep an exact copy (contacts included) to put back if this reset fails.
+        backup = copy.copy(world.data) if reused else None
+        try:
+            for attempt in range(20):
+                start, goal = self._task(wanted, world, grid)
+                try:
+                    world.reset(start)
+                    return start, goal
+                except ValueError as exc:
+                    # Clearance is measured between cell centres, half a cell
+                    # from the true edges; the World checks real contacts. A
+                    # drawn start that touches something is drawn again, a
+                    # given one is the caller's error.
+                    if wanted["start"] is not None:
+                        raise ValueError(f"options['start'] refused: {exc}") from exc
+                    if attempt == 19:
+                        raise
+            raise AssertionError("unreachable")  # the loop returns or raises
+        except BaseException:
+            if backup is not None:
+                mujoco.mj_copyData(world.data, world.model, backup)
+            else:
+                world.close()
+            raise
+
+    def _check_point(self, name: str, xy, grid: _Grid) -> None:
+        spec = grid.spec
         x, y = float(xy[0]), float(xy[1])
-        if not bool(self._spec.contains(x, y)):
-            xmin, xmax, ymin, ymax = self._spec.extent
+        if not bool(spec.contains(x, y)):
+            xmin, xmax, ymin, ymax = spec.extent
             raise ValueError(
                 f"{name} ({x:.3f}, {y:.3f}) is outside the map "
                 f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}]"
             )
-        r, c = self._spec.world_to_cell(x, y)
-        clear = float(self._clearance[r, c])
+        r, c = spec.world_to_cell(x, y)
+        clear = float(grid.clearance[r, c])
         if clear <= self._robot_radius:
-            where = "inside an obstacle" if self._truth[r, c] else (
+            where = "inside an obstacle" if grid.truth[r, c] else (
                 f"{clear:.2f} m from an obstacle (robot_radius {self._robot_radius} m)")
             raise ValueError(f"{name} ({x:.3f}, {y:.3f}) is {where}")
 
-    def _parse_options(self, options: Mapping[str, Any]):
-        assert self._world is not None
-        start = options.get("start")
-        goal = options.get("goal")
-        if isinstance(start, str):
-            if start != "default" or self._world.default_start is None:
-                raise ValueError(f"start {start!r}: only 'default' is known, and only for "
-                                 "scenes that define a start")
-            start = self._world.default_start
+    def _given(self, wanted: Mapping[str, Any], world: World, grid: _Grid):
+        """Return the start and goal the options fix (None where drawn), checked on the scene."""
+        start, goal = wanted["start"], wanted["goal"]
+        if isinstance(start, str):  # "default", the only name _read_options lets through
+            if world.default_start is None:
+                raise ValueError("options['start'] 'default': this scene defines no start")
+            start = np.asarray(world.default_start, dtype=np.float64)
         if isinstance(goal, str):
-            if goal != "default" or self._world.default_goal is None:
-                raise ValueError(f"goal {goal!r}: only 'default' is known, and only for "
-                                 "scenes that define a goal")
-            goal = self._world.default_goal
+            if world.default_goal is None:
+                raise ValueError("options['goal'] 'default': this scene defines no goal")
+            goal = np.asarray(world.default_goal, dtype=np.float64)
         if start is not None:
-            s = np.asarray(start, dtype=np.float64).reshape(-1)
-            if s.shape != (3,) or not np.all(np.isfinite(s)):
-                raise ValueError(f"start must be (x, y, theta), finite, got {start!r}")
-            self._check_point("start", s)
-            start = np.array([s[0], s[1], _wrap(s[2])])
+            self._check_point("options['start']", start, grid)
+            start = np.array([start[0], start[1], _wrap(start[2])])
         if goal is not None:
-            g = np.asarray(goal, dtype=np.float64).reshape(-1)
-            if g.shape != (2,) or not np.all(np.isfinite(g)):
-                raise ValueError(f"goal must be (x, y), finite, got {goal!r}")
-            self._check_point("goal", g)
-            goal = g
+            self._check_point("options['goal']", goal, grid)
+            goal = np.array(goal, dtype=np.float64)
         return start, goal
 
-    def _task(self, options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        """Start pose and goal: given in ``options`` or drawn from ``np_random``."""
-        assert self._spec is not None
-        assert self._labels is not None
-        start, goal = self._parse_options(options)
+    def _task(self, wanted: Mapping[str, Any], world: World,
+              grid: _Grid) -> tuple[np.ndarray, np.ndarray]:
+        """Start pose and goal: given in the options or drawn from ``np_random``."""
+        start, goal = self._given(wanted, world, grid)
         if start is not None and goal is not None:
             return start, goal
-        spec, labels, rng = self._spec, self._labels, self.np_random
-        drawable = (self._clearance > self._robot_radius + SAMPLE_MARGIN) & (labels > 0)
+        spec, labels, rng = grid.spec, grid.labels, self.np_random
+        drawable = (grid.clearance > self._robot_radius + SAMPLE_MARGIN) & (labels > 0)
         if start is None:
             pool = drawable
             if goal is not None:
@@ -844,13 +1027,7 @@ class OfficeNavEnv(gym.Env):
         if self._frame is None or self._frame_step != self._steps:
             self._frame = self._stereo()
             self._frame_step = self._steps
-        left = np.asarray(self._frame.left, dtype=np.uint8)
-        if left.ndim == 2:
-            left = cv2.cvtColor(left, cv2.COLOR_GRAY2RGB)
-        cam_w = max(1, round(left.shape[1] * h_img / left.shape[0]))
-        cam = cv2.resize(left, (cam_w, h_img), interpolation=cv2.INTER_AREA)
-        sep = np.full((h_img, 4, 3), 255, np.uint8)
-        return np.ascontiguousarray(np.hstack([img, sep, cam]))
+        return compose_frame(img, self._frame.left)
 
 
 def fusion_sonar_model(cfg: WorldConfig) -> fusion.SonarModel:

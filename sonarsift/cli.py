@@ -1,4 +1,4 @@
-"""The ``sonarsift`` command: reproduce, bench, perf, record, map.
+"""The ``sonarsift`` command: reproduce, bench, compare, perf, record, map.
 
 Every subcommand imports its heavy dependencies lazily, so ``--help`` is
 instant and ``sonarsift map`` never imports MuJoCo. Bad input ends with one
@@ -54,6 +54,23 @@ def _int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
 
 
+def _topics(text: str) -> tuple[str, ...]:
+    names = tuple(t.strip() for t in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected topic names separated by commas, got {text!r}")
+    return names
+
+
+def _stereo(text: str) -> tuple[str, str] | bool:
+    if text.strip().lower() == "none":
+        return False
+    names = tuple(t.strip() for t in text.split(","))
+    if len(names) != 2 or not all(n.strip("/") for n in names):
+        raise argparse.ArgumentTypeError(
+            f"expected LEFT_NS,RIGHT_NS (two namespaces) or none, got {text!r}")
+    return names
+
+
 def _presets() -> list[str]:
     # Kept in sync with benchmarks.survey.PRESETS without importing numpy for --help.
     return ["fast", "full", "tiny"]
@@ -61,7 +78,8 @@ def _presets() -> list[str]:
 
 _NO_ECHO_HELP = (
     "how sonar readings with no echo are used: free (clear the cone to max range at reduced "
-    "weight, MODEL.md's default) or skip (ignore them; see docs/benchmarks.md) (default: free)"
+    "weight, the sonar model's default) or skip (ignore them; see docs/benchmarks.md) "
+    "(default: free)"
 )
 
 
@@ -114,21 +132,40 @@ def build_parser() -> argparse.ArgumentParser:
                    help=_NO_ECHO_HELP)
     b.add_argument("--out", default="sonarsift-bench", help="results folder "
                                                             "(default: sonarsift-bench)")
+    b.add_argument("--baseline", default=None, metavar="BASE",
+                   help="after the run, compare it against the bench results folder BASE as "
+                        "'sonarsift compare BASE OUT' does, with the options below; the exit "
+                        "status is compare's (1 = a regression, 2 = any error)")
+    _add_compare_options(b, "with --baseline: ")
     b.set_defaults(func=_cmd_bench)
+
+    c = sub.add_parser("compare", help="regression gate: a bench run against a baseline run",
+                       description="Pair the rows of two bench results folders on (scene, seed, "
+                                   "method, sensors) and, per metric x method x sensors, report "
+                                   "the mean difference NEW - BASE with a t confidence interval, "
+                                   "a paired test (Wilcoxon signed-rank; exact sign test for "
+                                   "yes/no metrics) and a verdict: better, worse or no change. "
+                                   "Exit status: 0 nothing got worse, 1 something got "
+                                   "significantly worse by at least --min-effect, 2 bad "
+                                   "argument or unreadable input.")
+    c.add_argument("base", metavar="BASE", help="baseline bench results folder")
+    c.add_argument("new", metavar="NEW", help="bench results folder to judge")
+    _add_compare_options(c, "")
+    c.set_defaults(func=_cmd_compare)
 
     f = sub.add_parser("perf", help="run the speed benchmarks and print one table",
                        description="Run benchmarks/bench_*.py (world, fusion, stereo, planner, "
-                                   "env) and print one table: what, figure, reference, ratio, "
+                                   "env, bag) and print one table: what, figure, reference, ratio, "
                                    "target.")
     f.add_argument("--quick", action="store_true", help="fewer repeats")
     f.add_argument("--only", nargs="+", metavar="PART",
-                   help="parts to run: world fusion stereo planner env")
+                   help="parts to run: world fusion stereo planner env bag")
     f.add_argument("--timeout", type=float, default=300.0,
                    help="seconds per benchmark module before it is reported as failed "
                         "(default 300)")
     f.set_defaults(func=_cmd_perf)
 
-    rec = sub.add_parser("record", help="record a survey drive to an .npz",
+    rec = sub.add_parser("record", help="record a survey drive to an .npz or a ROS 2 bag",
                          description="Drive the survey route in MuJoCo and save the timestamped "
                                      "sonar scans, stereo landmarks (and with --images the "
                                      "images), poses and settings (fusion.save_recording).")
@@ -139,13 +176,34 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--no-echo", choices=("free", "skip"), default="free",
                    help=_NO_ECHO_HELP)
     rec.add_argument("--images", action="store_true", help="also store the stereo images")
-    rec.add_argument("--out", required=True, help="recording file, e.g. run.npz")
+    rec.add_argument("--format", choices=("npz", "rosbag2"), default="npz",
+                     help="npz: the project's recording (fusion.save_recording); rosbag2: a ROS 2 "
+                          "bag folder (MCAP) with Range, Image/CameraInfo, Odometry, tf and "
+                          "tf_static topics, images always included (docs/formats.md) "
+                          "(default: npz)")
+    rec.add_argument("--out", required=True,
+                     help="recording file, e.g. run.npz; with --format rosbag2 the bag folder "
+                          "to create, which must not exist")
     rec.set_defaults(func=_cmd_record)
 
     m = sub.add_parser("map", help="map a recording (no MuJoCo needed)",
-                       description="Replay a recording through fusion.Mapper and write the maps "
-                                   "(maps.npz), figures and nav2 map files into --out.")
-    m.add_argument("recording", help="a recording .npz (sonarsift record, or your robot's data)")
+                       description="Replay a recording (an .npz, or a ROS 1 or ROS 2 bag read "
+                                   "with fusion.read_bag) through fusion.Mapper and write the "
+                                   "maps (maps.npz), figures and nav2 map files into --out.")
+    m.add_argument("recording", help="a recording .npz, a ROS 1 .bag or a ROS 2 bag folder "
+                                     "(sonarsift record, or your robot's data)")
+    m.add_argument("--sonar-topics", type=_topics, metavar="T1,T2,...",
+                   help="bag: the sensor_msgs/Range topics of the sonar ring (default: every "
+                        "Range topic)")
+    m.add_argument("--odom-topic", metavar="TOPIC",
+                   help="bag: the nav_msgs/Odometry topic (default: the only one, else /tf)")
+    m.add_argument("--stereo", type=_stereo, metavar="LEFT_NS,RIGHT_NS|none",
+                   help="bag: namespaces of the left and right camera, each holding one Image "
+                        "and one CameraInfo topic, or none to ignore cameras (default: found "
+                        "by 'left'/'right' in the topic names)")
+    m.add_argument("--base-frame", metavar="FRAME",
+                   help="bag: the robot's base frame (default: the odometry's child_frame_id, "
+                        "else base_link)")
     m.add_argument("--resolution", type=float, default=None,
                    help="grid cell size in metres (default: the recording's)")
     m.add_argument("--out", required=True, help="output folder")
@@ -168,11 +226,96 @@ def _cmd_reproduce(a) -> int:
 def _cmd_bench(a) -> int:
     from .experiment.sweep import bench
 
+    if a.baseline is not None or any(getattr(a, k) is not None for k in _COMPARE_OPTIONS):
+        return _bench_then_compare(a)
     res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers, backend=a.backend,
                 address=a.address, preset=a.preset, no_echo=a.no_echo)
     print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
           f"{res['n_skipped']} already done)")
     return 0
+
+
+_COMPARE_OPTIONS = ("metric", "alpha", "min_effect", "adjust", "junit", "markdown")
+
+
+def _add_compare_options(p: argparse.ArgumentParser, when: str) -> None:
+    p.add_argument("--metric", default=None, metavar="M1,M2,...",
+                   help=f"{when}metrics to compare (default: brier, cross_entropy, auc, "
+                        "balanced_accuracy, iou_occupied, coverage, success, collision)")
+    p.add_argument("--alpha", type=float, default=None,
+                   help=f"{when}significance level of each test; the CIs are at 1 - alpha "
+                        "(default 0.05)")
+    p.add_argument("--min-effect", default=None, metavar="V|M=V,...",
+                   help=f"{when}smallest mean difference that counts as a change, in the "
+                        "metric's units (a share of tasks for yes/no metrics): one value for "
+                        "all, or e.g. 0.01,success=0.25 (default 0)")
+    p.add_argument("--adjust", choices=("none", "bh"), default=None,
+                   help=f"{when}bh: decide on Benjamini-Hochberg adjusted p-values over all "
+                        "checks (default: none)")
+    p.add_argument("--junit", default=None, metavar="FILE",
+                   help=f"{when}write JUnit XML: one test case per metric x variant, a failure "
+                        "per regression")
+    p.add_argument("--markdown", default=None, metavar="FILE",
+                   help=f"{when}write a Markdown summary, with plots next to it")
+
+
+def _compare_kwargs(a) -> dict:
+    return {"metrics": a.metric, "alpha": 0.05 if a.alpha is None else a.alpha,
+            "min_effect": a.min_effect, "adjust": a.adjust or "none"}
+
+
+def _compare_error(exc: BaseException) -> int:
+    print(f"sonarsift: error: {_one_line(exc)}", file=sys.stderr)
+    return 2
+
+
+def _compare_done(cmp, result: dict, a) -> int:
+    print(cmp.format_summary(result))
+    for flag, path in (("JUnit", a.junit), ("Markdown", a.markdown)):
+        if path is not None:
+            print(f"wrote {flag} report {path}")
+    return 1 if result["regressed"] else 0
+
+
+def _cmd_compare(a) -> int:
+    from .experiment import compare as cmp
+
+    try:
+        result = cmp.compare(a.base, a.new, junit=a.junit, markdown=a.markdown,
+                             **_compare_kwargs(a))
+    except (ValueError, OSError) as exc:
+        return _compare_error(exc)
+    return _compare_done(cmp, result, a)
+
+
+def _bench_then_compare(a) -> int:
+    # Exit 1 must mean "a regression" and nothing else, so every error here is 2.
+    from .experiment import compare as cmp
+    from .experiment.sweep import bench
+
+    if a.baseline is None:
+        given = [f"--{k.replace('_', '-')}" for k in _COMPARE_OPTIONS if getattr(a, k) is not None]
+        return _compare_error(ValueError(f"{', '.join(given)} need --baseline"))
+    try:
+        kwargs = _compare_kwargs(a)
+        cmp.check_options(**kwargs)
+        cmp.prepare_outputs(a.junit, a.markdown)
+        base = cmp.load_bench(a.baseline)
+        # Refused before the run, not after it.
+        cmp.check_task_lists(base["tasks"], [(i, j) for i in range(a.scenes)
+                                             for j in range(a.seeds)], (a.baseline, a.out))
+        res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers,
+                    backend=a.backend, address=a.address, preset=a.preset, no_echo=a.no_echo)
+    except (ValueError, OSError, RuntimeError, MemoryError) as exc:
+        return _compare_error(exc)
+    print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
+          f"{res['n_skipped']} already done)")
+    try:
+        new = {**cmp.load_bench(a.out), "rows": res["rows"]}
+        result = cmp.compare(base, new, junit=a.junit, markdown=a.markdown, **kwargs)
+    except (ValueError, OSError) as exc:
+        return _compare_error(exc)
+    return _compare_done(cmp, result, a)
 
 
 def _cmd_perf(a) -> int:
@@ -187,8 +330,10 @@ def _cmd_perf(a) -> int:
 def _cmd_record(a) -> int:
     from .experiment.record import record
 
+    if a.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {a.seed}")
     res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
-                 images=a.images, no_echo=a.no_echo)
+                 images=a.images, no_echo=a.no_echo, format=a.format)
     print(f"wrote {res['path']} ({res['n_scans']} scans, {res['n_frames']} stereo frames)")
     return 0
 
@@ -196,9 +341,10 @@ def _cmd_record(a) -> int:
 def _cmd_map(a) -> int:
     from .experiment.record import map_recording
 
-    if a.resolution is not None and not a.resolution > 0:
-        raise ValueError(f"--resolution must be > 0, got {a.resolution}")
-    map_recording(a.recording, a.out, resolution=a.resolution)
+    if a.resolution is not None and not 0 < a.resolution < float("inf"):
+        raise ValueError(f"--resolution must be a finite number > 0, got {a.resolution}")
+    bag = {k: getattr(a, k) for k in ("sonar_topics", "odom_topic", "stereo", "base_frame")}
+    map_recording(a.recording, a.out, resolution=a.resolution, bag=bag)
     print(f"wrote maps, figures and nav2 files to {a.out}")
     return 0
 
@@ -226,6 +372,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RuntimeError as exc:
         # e.g. no OpenGL context for the cameras: a clear message, no traceback.
         print(f"sonarsift: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except MemoryError as exc:
+        # e.g. a grid too fine for this machine; the message says what did not fit.
+        print(f"sonarsift: error: out of memory: {_one_line(exc)}", file=sys.stderr)
         return 1
 
 

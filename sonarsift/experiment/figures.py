@@ -25,6 +25,7 @@ __all__ = [
     "plot_ground_truth",
     "plot_map_figure",
     "plot_maps_overview",
+    "plot_paired_differences",
     "plot_sweep",
     "plot_world_overview",
     "save_figure",
@@ -345,3 +346,73 @@ def plot_sweep(path, rows: list[dict], metrics: Sequence[str]) -> None:
 def _has_tick_labels() -> bool:
     major, minor = (int(v) for v in matplotlib.__version__.split(".")[:2])
     return (major, minor) >= (3, 9)
+
+
+def plot_paired_differences(path, metric: str, variants: Sequence[dict], *, binary: bool = False,
+                            higher_is_better: bool = True, min_effect: float = 0.0) -> None:
+    """One metric of ``sonarsift compare``: NEW against BASE, and the paired differences.
+
+    Parameters
+    ----------
+    variants : sequence of dict
+        One per variant: ``label``, ``base`` and ``new`` (the paired values,
+        in the same task order), ``mean`` (mean difference NEW − BASE),
+        ``ci_low``, ``ci_high`` and ``verdict`` (``better``, ``worse`` or
+        ``no change``).
+    binary : bool
+        A yes/no metric: the left panel shows each run's share of tasks
+        instead of a scatter of 0s and 1s on top of each other.
+    min_effect : float
+        Drawn as a shaded band around 0 in the right panel.
+    """
+    colours = {"worse": "tab:red", "better": "tab:green", "no change": "tab:gray"}
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 4.4))
+    x = np.arange(len(variants))
+    labels = [v["label"] for v in variants]
+    if binary:
+        base = [float(np.mean(v["base"])) if len(v["base"]) else 0.0 for v in variants]
+        new = [float(np.mean(v["new"])) if len(v["new"]) else 0.0 for v in variants]
+        ax1.bar(x - 0.2, base, 0.4, color="tab:blue", label="BASE")
+        ax1.bar(x + 0.2, new, 0.4, color="tab:orange", label="NEW")
+        ax1.set_xticks(x, labels)
+        ax1.set_ylim(0.0, 1.1)
+        ax1.set_ylabel("share of tasks")
+        ax1.legend(fontsize=7)
+    else:
+        lo, hi = np.inf, -np.inf
+        for v in variants:
+            b, n = np.asarray(v["base"], float), np.asarray(v["new"], float)
+            if b.size:
+                ax1.plot(b, n, "o", ms=4, alpha=0.8, label=v["label"].replace("\n", " "))
+                lo, hi = min(lo, b.min(), n.min()), max(hi, b.max(), n.max())
+        if np.isfinite(lo):
+            pad = 0.05 * (hi - lo) or 0.05
+            ax1.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "--", color="k", lw=0.8)
+            ax1.legend(fontsize=7)
+        ax1.set_xlabel("BASE")
+        ax1.set_ylabel("NEW")
+    ax1.set_title(f"{metric}: NEW against BASE", fontsize=9)
+    ax1.tick_params(labelsize=7)
+    if min_effect > 0:
+        ax2.axhspan(-min_effect, min_effect, color="tab:gray", alpha=0.15, lw=0)
+    ax2.axhline(0.0, color="k", lw=0.8)
+    for xi, v in zip(x, variants, strict=True):
+        d = np.asarray(v["new"], float) - np.asarray(v["base"], float)
+        col = colours.get(v["verdict"], "tab:gray")
+        if d.size:
+            # Spread evenly, not at random, so the plot is the same on every run.
+            offsets = np.linspace(-0.18, 0.18, d.size) if d.size > 1 else np.zeros(1)
+            ax2.plot(xi + offsets, d, ".", color=col, alpha=0.6, ms=5)
+        if np.isfinite(v["mean"]):
+            lo_, hi_ = v["ci_low"], v["ci_high"]
+            yerr = ([[v["mean"] - lo_], [hi_ - v["mean"]]]
+                    if np.isfinite(lo_) and np.isfinite(hi_) else None)
+            ax2.errorbar(xi, v["mean"], yerr=yerr, fmt="D", color=col, ms=6, capsize=4)
+    ax2.set_xticks(x, [f"{lab}\n{v['verdict']}" for lab, v in zip(labels, variants,
+                                                                  strict=True)])
+    better = "higher" if higher_is_better else "lower"
+    ax2.set_ylabel(f"NEW − BASE ({better} is better)")
+    ax2.set_title(f"{metric}: paired differences, mean and CI", fontsize=9)
+    ax2.tick_params(labelsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)

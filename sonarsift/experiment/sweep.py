@@ -11,24 +11,31 @@ Resumable: each finished task is written atomically to
 ``OUT`` skips those; a run killed part way loses none and duplicates none
 (one file per task, written by rename). ``OUT/manifest.json`` holds the
 format version and the settings; a folder from another version or other
-settings is refused.
+settings is refused, and so is a task file that does not match its schema
+or the manifest (both are checked, with the output folder, before any task
+runs). Local workers end with the process that started them.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
+import re
+import signal
+import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from .survey import METHODS, SENSORS, get_preset
 
-__all__ = ["BENCH_VERSION", "METRICS", "bench", "run_task", "summarize"]
+__all__ = ["BENCH_VERSION", "METRICS", "bench", "die_with_parent", "run_task", "summarize"]
 
 #: Version of the results-folder format; bump when rows change meaning.
 BENCH_VERSION = 1
@@ -47,6 +54,13 @@ SUMMARY_METRICS = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_oc
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                 "NUMBA_NUM_THREADS", "LP_NUM_THREADS")
+#: Files ``bench`` writes into the results folder besides ``manifest.json`` and ``tasks/``.
+OUTPUT_FILES = ("results.csv", "results.json", "summary.json", "summary.md", "map_metrics.png",
+                "plan_metrics.png")
+_ROW_KEYS = ("scene", "seed", "method", "sensors")
+_TASK_FILE = re.compile(r"scene(\d+)_seed(\d+)\.json")
+#: ``prctl`` option: the signal a process gets when its parent dies (linux/prctl.h).
+_PR_SET_PDEATHSIG = 1
 
 
 def task_name(scene: int, seed: int) -> str:
@@ -64,6 +78,54 @@ def _init_worker() -> None:
         cv2.setNumThreads(1)
     except ImportError:  # pragma: no cover - cv2 is a dependency
         pass
+
+
+def die_with_parent(parent_pid: int, *, use_prctl: bool = True, poll_s: float = 0.5) -> None:
+    """Make this process end when ``parent_pid``, its parent, does (even by SIGKILL).
+
+    A killed parent never shuts its pool down, and an idle pool worker waits
+    on its task queue for ever. On Linux the kernel sends this process SIGKILL
+    when its parent dies (``prctl(PR_SET_PDEATHSIG)``); everywhere a daemon
+    thread also checks every ``poll_s`` seconds whether ``os.getppid()`` is
+    still ``parent_pid`` (an orphan is adopted by another process) and ends
+    the process if not. A parent that died before this call is caught too.
+
+    Parameters
+    ----------
+    parent_pid : int
+        The process id of the parent when this process was started.
+    use_prctl : bool, default True
+        Ask the Linux kernel as well (ignored elsewhere).
+    poll_s : float, default 0.5
+        Seconds between the thread's checks (> 0).
+    """
+    if not poll_s > 0:
+        raise ValueError(f"poll_s must be > 0, got {poll_s!r}")
+    if use_prctl and sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+
+    def orphaned() -> bool:
+        return os.getppid() != parent_pid
+
+    if orphaned():
+        os._exit(1)
+
+    def watch() -> None:
+        while not orphaned():
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def _init_local_worker(parent_pid: int) -> None:
+    """Set up a local pool worker: one thread per library, and end with the parent."""
+    die_with_parent(parent_pid)
+    _init_worker()
 
 
 def run_task(task: dict) -> dict:
@@ -125,53 +187,182 @@ def _settings(preset) -> dict:
     return {"preset": dataclasses.asdict(preset), "scene": "random"}
 
 
+def _read_json(path: str, what: str):
+    """Return the JSON value in ``path``; any failure is a ValueError naming the file."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{what} {path} is not valid JSON ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{what} {path} is not UTF-8 text ({exc.reason})") from None
+    except RecursionError:
+        raise ValueError(f"{what} {path} is not readable JSON (nested too deeply)") from None
+    except OSError as exc:
+        raise ValueError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+
+
+def _kind(v) -> str:
+    """How a JSON value is named in messages."""
+    if v is None:
+        return "null"
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
+            int: "a number", float: "a number"}.get(type(v), type(v).__name__)
+
+
+def _is_count(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _differences(have, want, prefix: str = "") -> list[str]:
+    """Dotted keys where two JSON values differ, with both values."""
+    if isinstance(have, dict) and isinstance(want, dict):
+        out = []
+        for key in sorted(set(have) | set(want), key=str):
+            name = f"{prefix}.{key}" if prefix else str(key)
+            if key not in have:
+                out.append(f"{name} missing there, {want[key]!r} now")
+            elif key not in want:
+                out.append(f"{name} {have[key]!r} there, not set now")
+            else:
+                out.extend(_differences(have[key], want[key], name))
+        return out
+    if have == want and type(have) is type(want):
+        return []
+    return [f"{prefix or 'settings'} {have!r} there, {want!r} now"]
+
+
+def _check_folder(out: str) -> None:
+    """Refuse, before any work, a results folder where some output could not be written."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"results folder {out!r} is a file, not a folder")
+    tdir = os.path.join(out, "tasks")
+    if os.path.exists(tdir) and not os.path.isdir(tdir):
+        raise ValueError(f"{tdir} is not a folder; bench keeps one file per finished task there")
+    for name in ("manifest.json", *OUTPUT_FILES):
+        path = os.path.join(out, name)
+        if os.path.exists(path) and not os.path.isfile(path):
+            raise ValueError(f"{path} is not a regular file; bench writes its {name} there")
+
+
+def _check_manifest(data, path: str, settings: dict) -> None:
+    """Refuse a manifest off its schema, of another format version or of other settings."""
+    if not isinstance(data, dict) or data.get("format") != "sonarsift-bench":
+        raise ValueError(f"{path} is not a sonarsift bench manifest (want a JSON object with "
+                         f"\"format\": \"sonarsift-bench\", got {_kind(data)})")
+    version = data.get("version")
+    if isinstance(version, bool) or version != BENCH_VERSION:
+        raise ValueError(
+            f"{path}: this results folder was written by bench format version "
+            f"{version!r}, this sonarsift writes version {BENCH_VERSION}; use another --out")
+    if not isinstance(data.get("settings"), dict):
+        raise ValueError(f"{path}: 'settings' must be an object, got {_kind(data.get('settings'))}")
+    diffs = _differences(data["settings"], json.loads(json.dumps(settings)))
+    if diffs:
+        more = f"; {len(diffs) - 3} more" if len(diffs) > 3 else ""
+        raise ValueError(f"{path}: this results folder holds a run with other settings "
+                         f"({'; '.join(diffs[:3])}{more}); use another --out")
+
+
 def _open_results(out: str, settings: dict) -> None:
-    """Create or check ``out``'s manifest; refuse another version or other settings."""
+    """Create or check ``out`` and its manifest; refuse another version or other settings."""
     from .report import check_writable, write_json
 
+    _check_folder(out)
     manifest = os.path.join(out, "manifest.json")
+    tdir = os.path.join(out, "tasks")
     if os.path.exists(manifest):
-        try:
-            with open(manifest, encoding="utf-8") as fh:
-                data = json.load(fh)
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{manifest} is not a sonarsift bench manifest ({exc})") from None
-        if not isinstance(data, dict) or data.get("format") != "sonarsift-bench":
-            raise ValueError(f"{manifest} is not a sonarsift bench manifest")
-        if data.get("version") != BENCH_VERSION:
-            raise ValueError(
-                f"results folder {out!r} was written by bench format version "
-                f"{data.get('version')!r}, this sonarsift writes version {BENCH_VERSION}; "
-                "use another --out")
-        if data.get("settings") != json.loads(json.dumps(settings)):
-            raise ValueError(
-                f"results folder {out!r} holds a run with other settings "
-                f"(preset {data.get('settings', {}).get('preset', {}).get('name')!r}); "
-                "use another --out")
+        _check_manifest(_read_json(manifest, "bench manifest"), manifest, settings)
         check_writable(out)
+        check_writable(tdir)
         return
     if os.path.isdir(out) and any(not n.startswith(".") for n in os.listdir(out)):
         raise ValueError(f"output folder {out!r} is not empty and holds no bench manifest; "
                          "use an empty or new folder")
     check_writable(out)
-    os.makedirs(os.path.join(out, "tasks"), exist_ok=True)
+    os.makedirs(tdir, exist_ok=True)
     write_json(manifest, {"format": "sonarsift-bench", "version": BENCH_VERSION,
                           "settings": settings})
 
 
-def _load_done(out: str) -> dict[str, dict]:
+def _check_task(data, path: str, preset: dict) -> None:
+    """Refuse a task file off its schema (docs/benchmarks.md) or not of the manifest's preset."""
+    def bad(problem: str) -> ValueError:
+        return ValueError(f"task file {path} {problem}; delete it to run that task again")
+
+    if not isinstance(data, dict):
+        raise bad(f"holds {_kind(data)}, not a JSON object")
+    version = data.get("version")
+    if isinstance(version, bool) or version != BENCH_VERSION:
+        raise bad(f"is from bench format version {version!r}, not {BENCH_VERSION}")
+    missing = [k for k in ("task", "rows", "info") if k not in data]
+    if missing:
+        raise bad(f"lacks {', '.join(map(repr, missing))}")
+    task, rows = data["task"], data["rows"]
+    if not isinstance(task, dict):
+        raise bad(f"has 'task' {_kind(task)}, not an object")
+    for key in ("scene", "seed"):
+        if not _is_count(task.get(key)):
+            raise bad(f"has task {key!r} {task.get(key)!r}, not a whole number >= 0")
+    scene, seed = task["scene"], task["seed"]
+    name = task_name(scene, seed) + ".json"
+    if os.path.basename(path) != name:
+        raise bad(f"holds scene {scene} seed {seed}, whose file is {name}")
+    # A task names its preset; the manifest holds the preset's every setting.
+    have = {"preset": task.get("preset"), "no_echo": task.get("no_echo", "free")}
+    want = {"preset": preset.get("name"), "no_echo": preset.get("no_echo", "free")}
+    for key in have:
+        if have[key] != want[key]:
+            raise bad(f"was run with {key} {have[key]!r}, but the folder's manifest says "
+                      f"{want[key]!r}")
+    if not isinstance(rows, list):
+        raise bad(f"has 'rows' {_kind(rows)}, not a list")
+    variants = {(m, s) for m in METHODS for s in SENSORS}
+    seen = set()
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict):
+            raise bad(f"has row {i} {_kind(row)}, not an object")
+        missing = [k for k in ("scene", "seed", "method", "sensors", *METRICS) if k not in row]
+        if missing:
+            raise bad(f"has row {i} without {', '.join(map(repr, missing))}")
+        if any(not _is_count(row[k]) or row[k] != task[k] for k in ("scene", "seed")):
+            raise bad(f"has row {i} of scene {row['scene']!r} seed {row['seed']!r}, "
+                      f"not of its task")
+        variant = (row["method"], row["sensors"])
+        if not all(isinstance(v, str) for v in variant) or variant not in variants:
+            raise bad(f"has row {i} of unknown variant {variant!r}")
+        if variant in seen:
+            raise bad(f"has variant {variant!r} twice")
+        seen.add(variant)
+        for m in METRICS:
+            v = row[m]
+            ok = (v is None or isinstance(v, str)) if m == "status" else (
+                v is None or isinstance(v, bool | int | float))
+            if not ok:
+                kind = "a string or null" if m == "status" else "a number, true/false or null"
+                raise bad(f"has row {i} {m!r} {v!r}, not {kind}")
+    if seen != variants:
+        raise bad(f"lacks the rows of {sorted(variants - seen)}")
+    if not isinstance(data["info"], dict):
+        raise bad(f"has 'info' {_kind(data['info'])}, not an object")
+
+
+def _load_done(out: str, preset: dict) -> dict[str, dict]:
+    """Finished tasks of ``out`` by name, each file checked against its schema and ``preset``."""
     done = {}
     tdir = os.path.join(out, "tasks")
     if not os.path.isdir(tdir):
         return done
     for fname in sorted(os.listdir(tdir)):
-        if not fname.endswith(".json") or fname.startswith("."):
+        # Dot files are the atomic writes' temporaries; other files are not bench's.
+        if fname.startswith(".") or not fname.endswith(".json"):
             continue
-        with open(os.path.join(tdir, fname), encoding="utf-8") as fh:
-            data = json.load(fh)
-        if data.get("version") != BENCH_VERSION:
-            raise ValueError(f"task file {fname} is from bench format version "
-                             f"{data.get('version')!r}, not {BENCH_VERSION}")
+        path = os.path.join(tdir, fname)
+        if not _TASK_FILE.fullmatch(fname):
+            raise ValueError(f"{path} is not named like a task file (sceneNNN_seedNNN.json); "
+                             f"move it out of {tdir}")
+        data = _read_json(path, "task file")
+        _check_task(data, path, preset)
         done[fname[:-5]] = data
     return done
 
@@ -185,25 +376,44 @@ def _run_local(tasks, workers: int, on_done, progress: bool) -> None:
 
     from tqdm import tqdm
 
-    # Spawned workers inherit the environment: one thread per library each.
-    for var in _THREAD_VARS:
-        os.environ[var] = "1"
+    # Spawn, never fork: a forked child would inherit any GL context of the parent
+    # (and deadlock on it). Spawned workers inherit the environment, which BLAS and
+    # numba read when they load: one thread per library each. The pool starts its
+    # workers as tasks are submitted, all inside the block that sets it.
     ctx = mp.get_context("spawn")
     bar = tqdm(total=len(tasks), desc="bench", unit="task", disable=None if progress else True)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
     try:
-        pending = {pool.submit(run_task, t) for t in tasks}
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                on_done(fut.result())
-                bar.update(1)
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
+        with _one_thread_env():
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                       initializer=_init_local_worker, initargs=(os.getpid(),))
+            try:
+                pending = {pool.submit(run_task, t) for t in tasks}
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        on_done(fut.result())
+                        bar.update(1)
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
     finally:
         bar.close()
-    pool.shutdown(wait=True)
+
+
+@contextlib.contextmanager
+def _one_thread_env():
+    """Set the thread-count variables to 1 for the block, then restore them."""
+    saved = {var: os.environ.get(var) for var in _THREAD_VARS}
+    os.environ.update({var: "1" for var in _THREAD_VARS})
+    try:
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def _run_ray(tasks, workers: int, address: str | None, on_done, progress: bool) -> None:
@@ -278,6 +488,17 @@ def summarize(rows: Sequence[dict]) -> dict:
     """
     from scipy import stats
 
+    if isinstance(rows, str | bytes | Mapping) or not isinstance(rows, Sequence):
+        raise ValueError(f"summarize needs a sequence of rows, got {type(rows).__name__}")
+    for i, r in enumerate(rows):
+        if not isinstance(r, Mapping) or any(k not in r for k in _ROW_KEYS):
+            raise ValueError(f"summarize: row {i} must be a mapping with keys "
+                             f"{', '.join(_ROW_KEYS)}, got {type(r).__name__}")
+        try:
+            hash(tuple(r[k] for k in _ROW_KEYS))
+        except TypeError:
+            raise ValueError(f"summarize: row {i} has an unhashable "
+                             f"{', '.join(_ROW_KEYS)}") from None
     means: dict[str, list] = {}
     for metric in SUMMARY_METRICS:
         table = []
@@ -350,6 +571,15 @@ def bench(
     -------
     dict
         ``rows``, ``summary``, ``n_run`` (tasks run now), ``n_skipped`` (found finished).
+
+    Raises
+    ------
+    ValueError
+        A bad argument, or a results folder that is refused: not a folder,
+        a non-empty one without a manifest, a manifest of another version or
+        other settings, a task file off its schema or of another preset, an
+        output path taken by a folder. All of it is checked before any task
+        runs, and nothing in ``out`` is changed then.
     """
     if scenes < 1:
         raise ValueError(f"--scenes must be >= 1, got {scenes}")
@@ -367,7 +597,7 @@ def bench(
     pre = get_preset(preset, no_echo=no_echo)
     settings = _settings(pre)
     _open_results(out, settings)
-    done = _load_done(out)
+    done = _load_done(out, settings["preset"])
     all_tasks = [{"scene": i, "seed": j, "preset": pre.name, "no_echo": pre.no_echo}
                  for i in range(scenes) for j in range(seeds)]
     todo = [t for t in all_tasks if task_name(t["scene"], t["seed"]) not in done]

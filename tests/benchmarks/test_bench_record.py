@@ -1,12 +1,13 @@
 """``sonarsift record`` and ``sonarsift map``: replay equals live, and no MuJoCo on the map path."""
 
+import dataclasses
 import json
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from _bench_helpers import needs_world
+from _bench_helpers import needs_world, snapshot
 
 pytestmark = [pytest.mark.slow, pytest.mark.gl, needs_world]
 
@@ -83,3 +84,38 @@ def test_record_cli_and_bad_recording(cli, tmp_path):
     rc, _, err = cli("map", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "m"))
     assert rc == 1
     assert err.startswith("sonarsift: error:")
+
+
+def _one_line(rc, err, *needles):
+    assert rc == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("sonarsift: error:")
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+
+
+def test_map_refuses_bad_input_and_keeps_the_earlier_maps(recorded, cli, tmp_path):
+    from sonarsift import fusion
+
+    path, _ = recorded
+    out = tmp_path / "maps"
+    rc, _, err = cli("map", str(path), "--out", str(out))
+    assert rc == 0, err
+    before = snapshot(out)
+    assert "maps.npz" in before
+    # A valid number, but some 10^11 cells for the office: refused, naming the recording.
+    rc, _, err = cli("map", str(path), "--resolution", "1e-5", "--out", str(out))
+    _one_line(rc, err, str(path))
+    assert snapshot(out) == before
+    rec = fusion.load_recording(path)
+    for key, value, needle in (("spec", [1, 2, 3], "settings 'spec'"),
+                               ("spec", dict(rec.settings["spec"], shape=[200000, 200000]),
+                                "200000"),
+                               ("mapper", None, "settings 'mapper'")):
+        bad = tmp_path / f"bad_{key}.npz"
+        fusion.save_recording(bad, dataclasses.replace(rec, settings={**rec.settings,
+                                                                      key: value}))
+        rc, _, err = cli("map", str(bad), "--out", str(out))
+        _one_line(rc, err, str(bad), needle)
+        assert snapshot(out) == before

@@ -86,3 +86,78 @@ def test_ray_backend_gives_the_same_rows(tmp_path):
                       for r in rows)
 
     assert strip(_rows(local)) == strip(_rows(remote))
+
+
+def _stat(pid):
+    """``(state, ppid)`` of a process from /proc, or None when it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            stat = fh.read()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2:].split()  # the name in () may hold spaces
+    return fields[0], int(fields[1])
+
+
+def _running(pid) -> bool:
+    st = _stat(pid)
+    return st is not None and st[0] not in ("Z", "X")  # a zombie has ended
+
+
+def _pool_workers(parent):
+    """Pids of the running multiprocessing spawn workers whose parent is ``parent``."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        st = _stat(entry)
+        if st is None or st[1] != parent or st[0] in ("Z", "X"):
+            continue
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                cmd = fh.read()
+        except OSError:
+            continue
+        if b"spawn_main" in cmd:
+            out.append(int(entry))
+    return out
+
+
+def _threads(pid) -> int:
+    try:
+        return len(os.listdir(f"/proc/{pid}/task"))
+    except OSError:
+        return 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="finds the workers through /proc; PR_SET_PDEATHSIG is Linux-only")
+def test_workers_end_when_the_parent_is_killed(tmp_path):
+    out = tmp_path / "res"
+    cmd = [sys.executable, "-m", "sonarsift", "bench", "--workers", "2", "--scenes", "4",
+           "--seeds", "1", "--preset", "tiny", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    workers = []
+    try:
+        deadline = time.monotonic() + 120
+        # Both workers started and past their initializer (its watching thread runs).
+        while time.monotonic() < deadline and proc.poll() is None:
+            workers = _pool_workers(proc.pid)
+            if len(workers) == 2 and all(_threads(w) >= 2 for w in workers):
+                break
+            time.sleep(0.05)
+        assert len(workers) == 2, proc.stderr.read().decode() if proc.poll() is not None else ""
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while any(_running(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not [w for w in workers if _running(w)], "workers outlived the killed bench"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the run's session: parent and any survivor
+        except ProcessLookupError:
+            pass
+        proc.wait()
+        proc.stderr.close()

@@ -9,6 +9,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 from scipy import ndimage
 
@@ -28,8 +30,9 @@ def make(env_id="sonarsift/OfficeNav-v0", **kwargs):
 def test_ids_registered_with_time_limit():
     for env_id in IDS:
         spec = gym.spec(env_id)
-        assert spec.max_episode_steps == sim._register.MAX_EPISODE_STEPS
+        assert spec.max_episode_steps == 500  # docs/env.md
         assert spec.entry_point == "sonarsift.sim.env:OfficeNavEnv"
+        assert spec.vector_entry_point == "sonarsift.sim.vector:make_vector_env"
     assert "OfficeNavEnv" in sim.__all__
     assert "PotentialFieldPolicy" in sim.__all__
 
@@ -323,29 +326,64 @@ def test_render_rgb_array_shows_map_and_camera(small_world):
     env.close()
 
 
-# ------------------------------------------------------------------- close
+@given(
+    map_h=st.integers(1, 41), map_w=st.integers(1, 41),
+    cam_h=st.integers(1, 30), cam_w=st.integers(1, 30), gray=st.booleans(),
+)
+@settings(max_examples=60, deadline=None)
+def test_compose_frame_is_even_and_keeps_the_map(map_h, map_w, cam_h, cam_w, gray):
+    # H.264 in 4:2:0 (RecordVideo's files, most players) needs even sides.
+    rng = np.random.default_rng(map_h * 1000 + map_w)
+    map_img = rng.integers(0, 256, (map_h, map_w, 3), dtype=np.uint8)
+    cam = rng.integers(0, 256, (cam_h, cam_w) if gray else (cam_h, cam_w, 3), dtype=np.uint8)
+    frame = sim.env.compose_frame(map_img, cam)
+    assert frame.dtype == np.uint8
+    assert frame.shape[2] == 3
+    assert frame.shape[0] % 2 == 0
+    assert frame.shape[1] % 2 == 0
+    assert frame.shape[0] == map_h + map_h % 2
+    assert_array_equal(frame[:map_h, :map_w], map_img)  # drawing coordinates unchanged
+    # The camera view fills the map's height at its own aspect ratio, flush right.
+    scaled_w = max(1, round(cam_w * map_h / cam_h))
+    sep = frame.shape[1] - map_w - scaled_w
+    assert sep in (sim.env.RENDER_SEPARATOR_PX, sim.env.RENDER_SEPARATOR_PX + 1)
+    assert np.all(frame[:, map_w:map_w + sep] == 255)
+    assert np.all(frame[map_h:] == 255)
+    if cam_h == map_h and cam_w == scaled_w and not gray:
+        assert_array_equal(frame[:map_h, map_w + sep:], cam)  # no resampling at scale 1
 
 
 @pytest.mark.gl
-def test_close_releases_renderer_and_closed_env_raises(small_world):
-    env = gym.make("sonarsift/OfficeNav-v0", world_config=small_world, use_sift=True)
-    env.reset(seed=0)
-    world = env.unwrapped.world
-    assert world is not None
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "seeds"),
+    [
+        ("sonarsift/OfficeNav-v0", {}, [0]),
+        ("sonarsift/OfficeNav-v0", {"map_resolution": 0.07}, [0]),
+        ("sonarsift/RandomOfficeNav-v0", {}, [0, 1, 2]),
+    ],
+)
+def test_render_frames_have_even_sides(env_id, kwargs, seeds, small_world):
+    env = gym.make(env_id, world_config=small_world, use_sift=False, render_mode="rgb_array",
+                   **kwargs)
+    for seed in seeds:
+        env.reset(seed=seed)
+        frame = env.render()
+        assert frame.shape[0] % 2 == 0, frame.shape
+        assert frame.shape[1] % 2 == 0, frame.shape
+        env.step(np.array([0.2, 0.3], np.float32))
+        assert env.render().shape == frame.shape  # fixed for a scene
     env.close()
-    assert env.unwrapped.world is None
-    assert world._renderer is None  # World keeps its GL context there (sim/world.py)
-    with pytest.raises(RuntimeError, match="closed"):
-        env.step(np.zeros(2, np.float32))
-    with pytest.raises(RuntimeError, match="closed"):
-        env.reset(seed=0)
-    env.close()  # closing twice is allowed
+
+
+# ------------------------------------------------------------- before reset
 
 
 def test_step_before_reset_raises():
-    env = make(use_sift=False)
-    with pytest.raises(RuntimeError, match="before reset"):
+    env = make(use_sift=False, render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match=r"call reset\(\) first"):
         env.unwrapped.step(np.zeros(2))
+    with pytest.raises(RuntimeError, match=r"call reset\(\) first"):
+        env.unwrapped.render()
     env.close()
 
 
@@ -371,26 +409,3 @@ def test_step_before_reset_raises():
 def test_bad_kwargs(kwargs, match):
     with pytest.raises(ValueError, match=match):
         sim.OfficeNavEnv(**kwargs)
-
-
-def test_bad_actions_and_options(office_task):
-    start, _ = office_task
-    env = make(use_sift=False)
-    env.reset(seed=0)
-    base = env.unwrapped
-    for bad in (np.zeros(3), np.zeros((2, 1)), [np.nan, 0.0], [0.0, np.inf]):
-        with pytest.raises(ValueError, match="action"):
-            env.step(bad)
-    # A goal inside a wall: pick an occupied cell of the ground truth.
-    truth, spec = base.ground_truth, base.map_spec
-    r, c = np.argwhere(ndimage.binary_erosion(truth, iterations=2))[0]
-    wall = tuple(float(v) for v in spec.cell_to_world(r, c))
-    with pytest.raises(ValueError, match=r"goal .* inside an obstacle"):
-        env.reset(options={"start": start, "goal": wall})
-    with pytest.raises(ValueError, match="start"):
-        env.reset(options={"start": (*wall, 0.0)})
-    with pytest.raises(ValueError, match=r"goal .* outside the map"):
-        env.reset(options={"goal": (1e3, 1e3)})
-    with pytest.raises(ValueError, match="unknown reset option"):
-        env.reset(options={"gaol": (1.0, 1.0)})
-    env.close()

@@ -1,4 +1,4 @@
-"""Vectorized use: Async (fork, the default start method on Linux) and Sync vector envs.
+"""Vectorized use: Async (fork, the default start method on Linux), Sync and ``make_vec``.
 
 Creating a GL context before the workers fork is the classic deadlock: the
 env must open none in its constructor (AsyncVectorEnv builds a dummy env in
@@ -18,6 +18,7 @@ import textwrap
 import gymnasium as gym
 import numpy as np
 import pytest
+from sonarsift.sim.vector import make_vector_env
 
 from sonarsift import sim
 
@@ -55,8 +56,11 @@ ASYNC_SCRIPT = textwrap.dedent(
 ).format(steps=STEPS)
 
 
+FORK_IS_DEFAULT = sys.platform.startswith("linux") and sys.version_info < (3, 14)
+
+
 @pytest.mark.gl
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is the default on Linux")
+@pytest.mark.skipif(not FORK_IS_DEFAULT, reason="fork is the default on Linux before 3.14")
 def test_async_vector_env_fork_stereo_20_steps():
     done = subprocess.run([sys.executable, "-c", ASYNC_SCRIPT], capture_output=True, text=True,
                           timeout=120)
@@ -100,7 +104,7 @@ FORK_AFTER_RENDER_SCRIPT = textwrap.dedent(
 
 
 @pytest.mark.gl
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is the default on Linux")
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs fork and EGL/OSMesa")
 def test_fork_after_parent_rendered_raises_instead_of_hanging():
     # Forked from a process with an EGL display, a worker's first GL call would
     # block forever; the env must say so (and name the fix) in reset().
@@ -141,3 +145,120 @@ def test_sync_vector_env_stereo_20_steps():
     assert obs["left"].std() > 0
     envs.close()
     assert all(env.unwrapped.world is None for env in envs.envs)
+
+
+# ---------------------------------------------------------------- make_vec
+
+MAKE_VEC_AFTER_RENDER_SCRIPT = textwrap.dedent(
+    """
+    import sys
+    import multiprocessing as mp
+    import gymnasium as gym
+    import numpy as np
+    from sonarsift import sim
+
+    env_id, mode = sys.argv[1], sys.argv[2]
+    small = sim.WorldConfig(camera_width=160, camera_height=120)
+    parent = gym.make(env_id, use_sift=True, world_config=small, render_mode="rgb_array")
+    parent.reset(seed=0)
+    assert parent.render().std() > 0   # the parent has rendered: fork would be unsafe now
+    assert mp.get_start_method() == "forkserver", mp.get_start_method()
+
+    kwargs = {} if mode == "entry_point" else {"vectorization_mode": mode}
+    envs = gym.make_vec(env_id, num_envs=2, use_sift=True, camera_obs=True, world_config=small,
+                        **kwargs)
+    assert envs.spec.id == env_id, envs.spec
+    obs, _ = envs.reset(seed=[0, 1])
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = envs.step(np.zeros((2, 2), np.float32))
+        assert np.all(np.isfinite(reward))
+    assert obs["left"].std() > 0   # the workers rendered
+    ids = [spec.id for spec in envs.get_attr("spec")]
+    assert ids == [env_id, env_id], ids
+    truths = envs.get_attr("ground_truth")
+    print("SAME-LAYOUT" if np.array_equal(truths[0], truths[1]) else "OTHER-LAYOUT")
+    envs.close()
+    parent.close()
+    print("MAKE-VEC-OK")
+    """
+)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize(
+    ("env_id", "mode", "layout"),
+    [
+        # no mode: the registered vector entry point (forkserver workers)
+        ("sonarsift/RandomOfficeNav-v0", "entry_point", "OTHER-LAYOUT"),
+        # Gymnasium's own AsyncVectorEnv on the default start method, which the
+        # parent's first GL context made forkserver
+        ("sonarsift/OfficeNav-v0", "async", "SAME-LAYOUT"),
+    ],
+)
+def test_make_vec_after_parent_rendered(env_id, mode, layout):
+    done = subprocess.run(
+        [sys.executable, "-c", MAKE_VEC_AFTER_RENDER_SCRIPT, env_id, mode],
+        capture_output=True, text=True, timeout=180,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "MAKE-VEC-OK" in done.stdout, done.stdout
+    # each worker of the random id builds its own layout; the office is one scene
+    assert layout in done.stdout, done.stdout
+
+
+@pytest.mark.parametrize(
+    ("env_id", "scene_prefix"),
+    [("sonarsift/OfficeNav-v0", "office"), ("sonarsift/RandomOfficeNav-v0", "random:")],
+)
+def test_vector_entry_point_gets_what_make_vec_passes(env_id, scene_prefix):
+    # make_vec hands the entry point the spec's kwargs (scene), its max_episode_steps
+    # and the caller's kwargs (render_mode, env arguments), but not the id.
+    envs = gym.make_vec(env_id, num_envs=2, vectorization="sync", use_sift=False,
+                        render_mode="rgb_array", max_episode_steps=3, fusion="ds")
+    assert isinstance(envs, gym.vector.SyncVectorEnv)
+    assert envs.render_mode == "rgb_array"
+    envs.reset(seed=[0, 1])
+    for env in envs.envs:
+        assert env.spec.id == env_id
+        assert env.spec.max_episode_steps == 3
+        assert env.unwrapped.fusion == "ds"
+        assert env.unwrapped.render_mode == "rgb_array"
+        assert env.unwrapped.world.scene_name.startswith(scene_prefix)
+    if scene_prefix == "random:":
+        names = [env.unwrapped.world.scene_name for env in envs.envs]
+        assert names[0] != names[1]
+    truncated = [envs.step(np.zeros((2, 2), np.float32))[3] for _ in range(3)]
+    assert [bool(t.all()) for t in truncated] == [False, False, True]
+    envs.close()
+
+
+def test_vector_entry_point_default_time_limit_and_autoreset_mode():
+    envs = gym.make_vec("sonarsift/OfficeNav-v0", num_envs=1, vectorization="sync",
+                        use_sift=False, autoreset_mode="SameStep")
+    assert envs.envs[0].spec.max_episode_steps == 500  # the registered limit
+    assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    envs.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"num_envs": 0}, "num_envs"),
+        ({"num_envs": -2}, "num_envs"),
+        ({"num_envs": 1.5}, "num_envs"),
+        ({"num_envs": True}, "num_envs"),
+        ({"num_envs": "2"}, "num_envs"),
+        ({"vectorization": "threads"}, "vectorization"),
+        ({"context": "thread"}, "context"),
+    ],
+)
+def test_make_vector_env_bad_arguments(kwargs, match):
+    kwargs = {"num_envs": 2, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        make_vector_env(use_sift=False, **kwargs)
+
+
+def test_make_vector_env_accepts_numpy_integers():
+    envs = make_vector_env(np.int64(2), vectorization="sync", use_sift=False)
+    assert envs.num_envs == 2
+    envs.close()

@@ -638,6 +638,10 @@ def test_recording_validation():
         Recording(poses=np.array([[0.0, np.nan, 0.0, 0.0]]))
     with pytest.raises(ValueError, match="NaN"):
         Recording(scans=[_scan(rng, 2, np.nan)])
+    bad = _scan(rng, 3, 0.0)
+    with pytest.raises(ValueError, match=r"scans\[0\] has negative ranges"):
+        Recording(scans=[SonarScan(ranges=[1.0, -0.5, 2.0], poses=bad.poses, aperture=0.4,
+                                   min_range=0.1, max_range=5.0)])
     with pytest.raises(ValueError, match="not SonarScan"):
         Recording(scans=[_landmarks(rng, 2, 0.0)])
     with pytest.raises(ValueError, match="JSON"):

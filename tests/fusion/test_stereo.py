@@ -66,7 +66,7 @@ def forward_pose(x: float, y: float, h: float, theta: float) -> np.ndarray:
 
 
 def sigma_z(z: float, cfg: StereoConfig) -> float:
-    return z * z * cfg.sigma_d / (FX * B)  # MODEL.md
+    return z * z * cfg.sigma_d / (FX * B)  # docs/model.md, SIFT stereo landmarks
 
 
 def check_plane(lm: Landmarks, pose: np.ndarray, z: float, cfg: StereoConfig) -> None:

@@ -27,13 +27,17 @@ from .guard import (
     occupied_points_near,
 )
 from .metrics import clearance, path_metrics
+from .navigate import FALLBACKS, GoalNavigator, NavigatorConfig
 
 __all__ = [
+    "FALLBACKS",
     "ExploreConfig",
     "FieldConfig",
     "FollowerConfig",
     "FrontierExplorer",
+    "GoalNavigator",
     "GuardConfig",
+    "NavigatorConfig",
     "PathFollower",
     "PlanResult",
     "PlanStatus",

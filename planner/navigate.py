@@ -1,0 +1,435 @@
+"""Drive to a goal on a live map: plan, follow, replan, and get out of dead ends.
+
+The closed-loop counterpart of planning once on a finished map. Every step
+:class:`GoalNavigator` returns a velocity command for the robot's pose on the
+current map. It (re)plans on a new goal, every ``replan_every`` steps, when the
+path ahead now passes closer than the tight inflation to a mapped obstacle,
+when the path's end is reached short of the goal, and when the safety guard
+has vetoed ``stuck_steps`` commands in a row (so creeping and backing off
+never go on for ever). Each plan tries in turn:
+
+1. ``"plan"``: :func:`planner.plan` (potential field with escapes, smoothed)
+   at the full inflation;
+2. ``"astar_tight"``: A* at the tight inflation (sonar blur narrows every
+   doorway by about a cone's width);
+3. ``"frontier"``: when the goal is cut off on the current map, the map is
+   wrong or incomplete somewhere between: drive to the reachable frontier
+   (known-free cell next to an unknown one) that best reduces the distance to
+   the goal, i.e. minimises the distance driven to it plus its straight-line
+   distance to the goal; failing that, to the reachable cell nearest to such
+   a frontier, to look again from close up. Frontiers given up on are
+   blacklisted (a bounded number of times), so a dead end is left rather
+   than revisited;
+4. ``"none"``: turn in place, sweeping the sonar, and plan again next step.
+
+Before planning, the robot's own footprint and the goal's disc are marked
+free (the robot stands there; the goal is free by the task's definition). A
+cell is unknown when its value is within ``FieldConfig.unknown_band`` of ½
+(unobserved cells of the Bayes and pignistic maps are ½), unless the caller
+passes its own unknown mask. Only the map, the pose and the latest scan
+steer: nothing here sees a ground truth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..fusion.types import GridSpec, SonarScan
+from .descent import PlannerConfig, plan, shortcut
+from .explore import frontier_clusters, frontier_mask
+from .field import FieldConfig, PotentialField
+from .follower import FollowerConfig, PathFollower
+from .freespace import clear_discs, clearance_grid
+from .grid import astar, navigation_function
+from .guard import GuardConfig, SafetyGuard, echo_arc_points, occupied_points_near
+
+__all__ = ["FALLBACKS", "GoalNavigator", "NavigatorConfig"]
+
+#: The fallbacks tried, in this order, when the potential-field plan fails.
+FALLBACKS = ("astar_tight", "frontier")
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Settings of :class:`GoalNavigator`.
+
+    Parameters
+    ----------
+    planner : PlannerConfig
+        Settings of the potential-field plan; its ``field.robot_radius`` is the
+        full inflation.
+    tight_factor : float, default 0.75
+        The tight inflation is this factor × the full one, in (0, 1].
+    replan_every : int, default 10
+        Steps between regular replans (≥ 1).
+    lookahead : float, default 2.0
+        Metres of path ahead checked for new obstacles every step (≥ 0).
+    fallbacks : sequence of {"astar_tight", "frontier"}, default both
+    free_footprint : bool, default True
+        Mark the robot's footprint and the goal's disc free before planning.
+    near : float, default 0.3
+        A frontier target closer than this (m) counts as reached.
+    patience : int, default 60
+        Steps without getting 0.2 m nearer a frontier target before it is
+        blacklisted.
+    stuck_steps : int, default 8
+        Consecutive guard vetoes after which the target is given up and a new
+        plan made.
+    blacklist_radius : float, default 0.5
+    blacklist_resets : int, default 3
+        How often the blacklist is cleared when only blacklisted frontiers are
+        left (the map has changed since they failed).
+    """
+
+    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
+    tight_factor: float = 0.75
+    replan_every: int = 10
+    lookahead: float = 2.0
+    fallbacks: Sequence[str] = FALLBACKS
+    free_footprint: bool = True
+    near: float = 0.3
+    patience: int = 60
+    stuck_steps: int = 8
+    blacklist_radius: float = 0.5
+    blacklist_resets: int = 3
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.planner, PlannerConfig):
+            raise ValueError(f"NavigatorConfig.planner must be a PlannerConfig, "
+                             f"got {type(self.planner).__name__}")
+        if not (math.isfinite(self.tight_factor) and 0.0 < self.tight_factor <= 1.0):
+            raise ValueError(f"tight_factor must be in (0, 1], got {self.tight_factor!r}")
+        for name in ("replan_every", "patience", "stuck_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if not isinstance(self.blacklist_resets, int) or self.blacklist_resets < 0:
+            raise ValueError(f"blacklist_resets must be an integer >= 0, "
+                             f"got {self.blacklist_resets!r}")
+        for name in ("lookahead", "near", "blacklist_radius"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0, got {v!r}")
+        bad = [f for f in self.fallbacks if f not in FALLBACKS]
+        if isinstance(self.fallbacks, str) or bad:
+            raise ValueError(f"fallbacks must be a subset of {FALLBACKS}, got {self.fallbacks!r}")
+        object.__setattr__(self, "fallbacks", tuple(f for f in FALLBACKS if f in self.fallbacks))
+
+
+class GoalNavigator:
+    """Closed-loop navigation to a goal on a live map (see the module docstring).
+
+    Parameters
+    ----------
+    spec : GridSpec
+        Geometry of the maps it will be given.
+    config : NavigatorConfig, optional
+    footprint : (x_min, x_max, y_min, y_max), optional
+        The chassis box in the base frame; None turns the safety guard off.
+    guard_config : GuardConfig, optional
+    follower_config : FollowerConfig, optional
+    """
+
+    def __init__(self, spec: GridSpec, config: NavigatorConfig | None = None, *,
+                 footprint=None, guard_config: GuardConfig | None = None,
+                 follower_config: FollowerConfig | None = None) -> None:
+        if not isinstance(spec, GridSpec):
+            raise ValueError(f"spec must be a GridSpec, got {type(spec).__name__}")
+        self.spec = spec
+        self.config = config if config is not None else NavigatorConfig()
+        self.guard = None if footprint is None else SafetyGuard(footprint, guard_config)
+        self.follower_config = follower_config
+        #: How the current path was made: "plan", "astar_tight", "frontier" or "none".
+        self.source = "none"
+        #: Counters: paths made by each method, guard vetoes, targets given up.
+        self.stats = {"plan": 0, "astar_tight": 0, "frontier": 0, "none": 0, "guard": 0,
+                      "given_up": 0}
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the path, the targets and the blacklist (a new task)."""
+        self.path: np.ndarray | None = None
+        self._follower: PathFollower | None = None
+        self._goal: tuple[float, float] | None = None
+        self._since_plan = 0
+        self._vetoes = 0
+        self._frontier: tuple[float, float] | None = None
+        self._frontier_best = math.inf
+        self._frontier_since = 0
+        self._blacklist: list[tuple[float, float]] = []
+        self._resets = 0
+        self.source = "none"
+
+    @property
+    def field_config(self) -> FieldConfig:
+        """The full-inflation field settings."""
+        return self.config.planner.field
+
+    # -------------------------------------------------------------- stepping
+
+    def command(self, pose, grid: np.ndarray, goal, *, speed_limits: tuple[float, float],
+                scan: SonarScan | None = None,
+                unknown: np.ndarray | None = None) -> tuple[float, float]:
+        """Return ``(v, ω)`` for the robot at ``pose`` driving to ``goal`` on ``grid``.
+
+        Parameters
+        ----------
+        pose : (x, y, θ)
+        grid : (H, W) array
+            The live map, high = occupied.
+        goal : (x, y)
+        speed_limits : (v_max, w_max)
+        scan : SonarScan, optional
+            The latest scan, for the safety guard.
+        unknown : (H, W) bool, optional
+            Cells whose state is unknown; default: within the field's
+            ``unknown_band`` of ½.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        goal = (float(goal[0]), float(goal[1]))
+        if goal != self._goal:
+            self.reset()
+            self._goal = goal
+        self._since_plan += 1
+        self._track_frontier(pose)
+        if (self._follower is None or self._since_plan >= self.config.replan_every
+                or self._follower.reached or self._vetoes >= self.config.stuck_steps
+                or self._blocked(pose, grid)):
+            if self._vetoes >= self.config.stuck_steps:
+                self._give_up()
+            self._replan(pose, grid, unknown)
+        if self._follower is None:
+            v, omega = 0.0, speed_limits[1]
+        else:
+            v, omega = self._follower.command(pose)
+        vetoed = self.guard_command(pose, v, omega, grid, speed_limits=speed_limits, scan=scan)
+        if vetoed is not None:
+            v, omega = vetoed
+            self._vetoes += 1
+            self.stats["guard"] += 1
+            # The map has the close echo now: plan again next step.
+            self._since_plan = self.config.replan_every
+        else:
+            self._vetoes = 0
+        return float(v), float(omega)
+
+    def guard_command(self, pose, v: float, omega: float, grid: np.ndarray, *,
+                      speed_limits: tuple[float, float],
+                      scan: SonarScan | None = None) -> tuple[float, float] | None:
+        """Return the safety guard's replacement for ``(v, ω)``, or None when it stands.
+
+        The scan's echo arcs and the mapped obstacles within 1 m (the sonar is
+        blind within its minimum range) against the footprint swept along the
+        command (:class:`planner.SafetyGuard`).
+        """
+        if self.guard is None:
+            return None
+        echoes = echo_arc_points(scan)
+        cells = occupied_points_near(grid, self.spec, pose, radius=1.0,
+                                     threshold=float(self.field_config.obstacle_threshold),
+                                     box=self.guard.box)
+        return self.guard.filter(pose, v, omega, speed_limits=speed_limits,
+                                 points=[(echoes, 0.0), (cells, 0.5 * self.spec.resolution)])
+
+    # -------------------------------------------------------------- planning
+
+    def planning_map(self, grid: np.ndarray, start, goal) -> np.ndarray:
+        """``grid`` with the robot's footprint and the goal's disc marked free (a copy)."""
+        if not self.config.free_footprint:
+            return np.array(grid, dtype=np.float32, copy=True)
+        fc = self.field_config
+        radius = float(fc.robot_radius) + 0.5 * self.spec.resolution
+        return clear_discs(grid, self.spec, (start, goal), radius,
+                           min(0.5, float(fc.obstacle_threshold)) - 0.1)
+
+    def _replan(self, pose, grid, unknown) -> None:
+        spec, cfg = self.spec, self.config
+        start = (float(pose[0]), float(pose[1]))
+        goal = self._goal
+        pmap = self.planning_map(grid, start, goal)
+        self._since_plan = 0
+        self._vetoes = 0
+        path, source, fld = None, "none", None
+        full = self.field_config
+        try:
+            fld = PotentialField(pmap, spec, full)
+            result = plan(pmap, spec, start, goal, cfg.planner, field=fld)
+        except ValueError:
+            fld, result = None, None
+        if result is not None and result.reached and len(result.path) >= 2:
+            path, source = np.asarray(result.path, dtype=np.float64), "plan"
+        tight = None
+        if path is None and fld is not None:
+            if cfg.tight_factor < 1.0:
+                tight = PotentialField(pmap, spec, dataclasses.replace(
+                    full, robot_radius=cfg.tight_factor * full.robot_radius))
+            if "astar_tight" in cfg.fallbacks and tight is not None:
+                found = astar(tight, spec, start, goal)
+                if found is not None and len(found) >= 2:
+                    path, source, fld = np.asarray(found, dtype=np.float64), "astar_tight", tight
+            if path is None and "frontier" in cfg.fallbacks:
+                got = self._frontier_path(pmap, unknown, start, [fld, *([tight] if tight else [])])
+                if got is not None:
+                    path, fld = got
+                    source = "frontier"
+        if path is not None and fld is not None and source != "plan":
+            path = shortcut(path, fld)
+        self.stats[source] += 1
+        self.source = source
+        self.path = path
+        if source != "frontier":
+            self._frontier = None
+        if path is None:
+            self._follower = None
+        elif self._follower is None:
+            self._follower = PathFollower(path, self.follower_config)
+        else:
+            self._follower.reset(path)
+
+    def _blocked(self, pose, grid) -> bool:
+        """Whether the path ahead passes nearer than the tight inflation to an obstacle.
+
+        Checks ``lookahead`` metres of the path from the robot's nearest point
+        against the cells the map now calls occupied.
+        """
+        if self.path is None or self.config.lookahead == 0:
+            return False
+        spec, path = self.spec, self.path
+        i0 = int(np.argmin(np.hypot(path[:, 0] - pose[0], path[:, 1] - pose[1])))
+        ahead = path[i0:]
+        seg = np.hypot(np.diff(ahead[:, 0]), np.diff(ahead[:, 1]))
+        ahead = ahead[np.concatenate([[0.0], np.cumsum(seg)]) <= self.config.lookahead]
+        if len(ahead) < 2:
+            return False
+        seg = np.hypot(np.diff(ahead[:, 0]), np.diff(ahead[:, 1]))
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        t = np.arange(0.0, s[-1], spec.resolution / 2.0)
+        rows, cols = spec.world_to_cell(np.interp(t, s, ahead[:, 0]),
+                                        np.interp(t, s, ahead[:, 1]), check=False)
+        inside = spec.in_bounds(rows, cols)
+        obstacles = np.asarray(grid) >= float(self.field_config.obstacle_threshold)
+        if not obstacles.any():
+            return False
+        need = self.config.tight_factor * float(self.field_config.robot_radius)
+        return bool(np.any(clearance_grid(obstacles, spec)[rows[inside], cols[inside]] < need))
+
+    # -------------------------------------------------------------- frontiers
+
+    def _unknown(self, grid, unknown) -> np.ndarray:
+        if unknown is not None:
+            return np.asarray(unknown, dtype=bool)
+        fc = self.field_config
+        g = np.asarray(grid)
+        return (np.abs(g - 0.5) <= fc.unknown_band) & (g < fc.obstacle_threshold)
+
+    def _frontier_path(self, pmap, unknown, start, fields):
+        """Return a path to the frontier that best brings the goal nearer, or None."""
+        spec, cfg = self.spec, self.config
+        unk = self._unknown(pmap, unknown)
+        front = frontier_mask(pmap, unk, free_threshold=0.5 - self.field_config.unknown_band)
+        clusters = frontier_clusters(front, spec, 2.0 * cfg.tight_factor
+                                     * float(self.field_config.robot_radius))
+        for _ in range(cfg.blacklist_resets + 1):
+            for fld in fields:
+                target = self._pick_frontier(fld, clusters, start)
+                if target is None:
+                    continue
+                found = astar(fld, spec, start, target)
+                if found is not None and len(found) >= 2:
+                    if target != self._frontier:
+                        self._frontier = target
+                        self._frontier_best = math.hypot(target[0] - start[0],
+                                                         target[1] - start[1])
+                        self._frontier_since = 0
+                    return np.asarray(found, dtype=np.float64), fld
+            if not self._blacklist:
+                return None
+            self._blacklist.clear()  # the map has changed since they failed
+            self._resets += 1
+        return None
+
+    def _pick_frontier(self, fld: PotentialField, clusters, start):
+        """Return where to go when the goal is cut off on the current map.
+
+        The reachable cell nearest the goal while it brings the goal nearer;
+        else the reachable frontier cell with the least driven distance plus
+        distance to the goal; else the reachable cell nearest to a frontier
+        (to look again from close up), weighed the same way.
+        """
+        spec = self.spec
+        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
+        if not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
+            return None
+        dist = navigation_function(fld.free, spec, (r0, c0))
+        gx, gy = self._goal
+        # First the reachable cell nearest the goal, as long as it brings the
+        # goal nearer: close up, the sonar sees through a doorway that looks
+        # shut from afar. Once reached it is blacklisted, so the robot never parks.
+        rr, cc = np.nonzero(np.isfinite(dist))
+        xs, ys = spec.cell_to_world(rr, cc)
+        keep = self._allowed(xs, ys, start)
+        if keep.any():
+            to_goal = np.where(keep, np.hypot(xs - gx, ys - gy), np.inf)
+            i = int(np.argmin(to_goal))
+            if to_goal[i] < math.hypot(start[0] - gx, start[1] - gy) - self.config.near:
+                return float(xs[i]), float(ys[i])
+        # Then the frontier that best brings the goal nearer.
+        best = None
+        for cells in clusters:
+            d = dist[cells[:, 0], cells[:, 1]]
+            ok = np.isfinite(d)
+            if not ok.any():
+                continue
+            xs, ys = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
+            cost = d[ok] + np.hypot(xs - gx, ys - gy)
+            cost[~self._allowed(xs, ys, start)] = np.inf
+            i = int(np.argmin(cost))
+            if np.isfinite(cost[i]) and (best is None or cost[i] < best[0]):
+                best = (float(cost[i]), float(xs[i]), float(ys[i]))
+        if best is not None:
+            return best[1], best[2]
+        if not clusters or not keep.any():
+            return None
+        xs, ys, d = xs[keep], ys[keep], dist[rr[keep], cc[keep]]
+        cells = np.concatenate(clusters)
+        fx, fy = spec.cell_to_world(cells[:, 0], cells[:, 1])
+        gap, j = cKDTree(np.column_stack([fx, fy])).query(np.column_stack([xs, ys]))
+        cost = gap + d + np.hypot(fx[j] - gx, fy[j] - gy)
+        i = int(np.argmin(cost))
+        return float(xs[i]), float(ys[i])
+
+    def _allowed(self, xs, ys, start) -> np.ndarray:
+        keep = np.hypot(xs - start[0], ys - start[1]) >= self.config.near
+        for bx, by in self._blacklist:
+            keep &= np.hypot(xs - bx, ys - by) > self.config.blacklist_radius
+        return keep
+
+    def _track_frontier(self, pose) -> None:
+        if self._frontier is None:
+            return
+        d = math.hypot(self._frontier[0] - pose[0], self._frontier[1] - pose[1])
+        if d < self._frontier_best - 0.2:
+            self._frontier_best, self._frontier_since = d, 0
+        else:
+            self._frontier_since += 1
+        if d < self.config.near or self._frontier_since >= self.config.patience:
+            # Reached (look from here) or no progress: do not come back to it.
+            self._blacklist.append(self._frontier)
+            self._frontier = None
+            self._follower = None
+            if self._frontier_since >= self.config.patience:
+                self.stats["given_up"] += 1
+
+    def _give_up(self) -> None:
+        if self._frontier is not None:
+            self._blacklist.append(self._frontier)
+            self._frontier = None
+        self.stats["given_up"] += 1
+        self._follower = None
+        self._vetoes = 0

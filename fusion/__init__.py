@@ -20,7 +20,7 @@ from .io import (
     save_maps,
     save_recording,
 )
-from .mapper import Mapper
+from .mapper import MAP_NAMES, PLANNING_MAPS, Mapper, footprint_cells, planning_map
 from .metrics import map_metrics
 from .rosbag import is_bag, read_bag, write_bag
 from .sonar import BeamEvidence, SonarModel, sonar_evidence, sonar_evidence_dense
@@ -28,6 +28,8 @@ from .stereo import StereoConfig, detect_landmarks, landmark_evidence, landmarks
 from .types import CellEvidence, GridSpec, Landmarks, SonarScan, StereoFrame
 
 __all__ = [
+    "MAP_NAMES",
+    "PLANNING_MAPS",
     "BayesGrid",
     "BeamEvidence",
     "CellEvidence",
@@ -46,6 +48,7 @@ __all__ = [
     "detect_landmarks",
     "ds_combine",
     "export_nav2",
+    "footprint_cells",
     "import_nav2",
     "is_bag",
     "landmark_evidence",
@@ -54,6 +57,7 @@ __all__ = [
     "load_recording",
     "map_metrics",
     "pignistic",
+    "planning_map",
     "plausibility",
     "read_bag",
     "replay",

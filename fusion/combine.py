@@ -10,17 +10,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sonar import K_FLOOR, cached_njit
+from .numba_cache import cached_njit
 
-__all__ = ["MASS_TOL", "bayes_fuse", "belief", "ds_combine", "pignistic", "plausibility",
-           "threshold"]
+__all__ = ["K_FLOOR", "MASS_TOL", "bayes_fuse", "belief", "check_masses", "check_t_o",
+           "ds_combine", "pignistic", "plausibility", "threshold"]
 
 #: Tolerance on Σm = 1 for mass arrays given to this module.
 MASS_TOL = 1e-4
+#: Total-conflict threshold: where the normaliser 1 − K of Dempster's rule is
+#: below this, dividing by it would blow up. A grid update (one reading into
+#: the accumulated state, :class:`~fusion.DSGrid`) is then skipped, and the
+#: combination of two maps (:func:`ds_combine`) uses Yager's rule;
+#: docs/fusion.md gives the reasons.
+K_FLOOR = 1e-6
 
 
-def _check_t_o(t_o: float) -> float:
-    t = float(t_o)
+def check_t_o(t_o: float) -> float:
+    """Return ``t_o`` as a float, or raise ``ValueError`` unless ½ < T_o ≤ 1 (eq. (4))."""
+    try:
+        t = float(t_o)
+    except (TypeError, ValueError):
+        raise ValueError(f"t_o must be a number with 1/2 < t_o <= 1 (eq. (4)), got {t_o!r}") \
+            from None
     if not 0.5 < t <= 1.0:
         raise ValueError(f"t_o must satisfy 1/2 < t_o <= 1 (eq. (4)), got {t_o!r}")
     return t
@@ -34,7 +45,7 @@ def _check_prob(p, name: str) -> np.ndarray:
 
 
 def threshold(p, t_o: float) -> np.ndarray:
-    """Threshold rule applied to a source grid before fusing (eq. (4), as corrected in MODEL.md).
+    """Threshold rule applied to a source grid before fusing (eq. (4); docs/model.md).
 
     P̃ = 1 if P > T_o; (P + T_o − 1)/(2T_o − 1) if ½ ≤ P ≤ T_o; P otherwise.
     It maps ½ to ½ and T_o to 1 and is monotone.
@@ -56,7 +67,7 @@ def threshold(p, t_o: float) -> np.ndarray:
     ValueError
         If ``t_o`` is outside (½, 1] or ``p`` outside [0, 1] or NaN.
     """
-    t = _check_t_o(t_o)
+    t = check_t_o(t_o)
     a = _check_prob(p, "threshold: p")
     mid = (a + t - 1.0) / (2.0 * t - 1.0)
     out = np.where(a > t, 1.0, np.where(a >= 0.5, mid, a))
@@ -64,7 +75,7 @@ def threshold(p, t_o: float) -> np.ndarray:
 
 
 def bayes_fuse(p1, p2, t_o: float) -> np.ndarray:
-    """Bayes fusion of two sensor grids (eqs. (4)–(5), corrected per MODEL.md, with rule 1).
+    """Bayes fusion of two sensor grids (eqs. (4)–(5), corrected in docs/model.md, with rule 1).
 
     P_f = P̃1·P̃2 / (P̃1·P̃2 + (1 − P̃1)(1 − P̃2)) with P̃ = :func:`threshold`
     (P, T_o); where either P̃ is 1 the result is 1 (the paper's rule 1, which
@@ -163,7 +174,7 @@ def check_masses(m, name: str = "masses") -> np.ndarray:
 
 
 def ds_combine(m1, m2, *, out=None, conflict_out=None) -> tuple[np.ndarray, np.ndarray]:
-    """Dempster's rule between two mass arrays (MODEL.md eqs. (10)–(12), corrected).
+    """Dempster's rule between two mass arrays (eqs. (10)–(12), corrected; docs/model.md).
 
     K = m_o¹m_e² + m_e¹m_o²; m_o = (m_o¹m_o² + m_o¹m_oe² + m_oe¹m_o²)/(1 − K),
     m_e likewise, m_oe = m_oe¹m_oe²/(1 − K). The normaliser is computed as the
@@ -230,7 +241,7 @@ def ds_combine(m1, m2, *, out=None, conflict_out=None) -> tuple[np.ndarray, np.n
 
 
 def pignistic(m) -> np.ndarray:
-    """Pignistic probability BetP(o) = m_o + m_oe/2 (MODEL.md, Fig. 9); ½ where nothing is known."""
+    """Pignistic probability BetP(o) = m_o + m_oe/2 (Fig. 9); ½ where nothing is known."""
     a = check_masses(m, "pignistic: m")
     return (a[..., 0] + np.float32(0.5) * a[..., 2]).astype(np.float32)
 

@@ -1382,13 +1382,14 @@ def load_recording(path: str | os.PathLike) -> Recording:
 
 
 def replay(rec: Recording, spec: GridSpec, *, stereo_from_frames: bool = False,
-           **mapper_kwargs: Any):
+           footprint=None, **mapper_kwargs: Any):
     """Rebuild the maps of a recording: feed its events to a fresh :class:`fusion.Mapper`.
 
     Events are applied in timestamp order; at equal timestamps a scan goes
-    before landmarks (and each stream keeps its recorded order: a stable
-    sort), which is what the live loop does (``add_scan`` then
-    ``add_landmarks`` in each step), so replay reproduces live maps bit for
+    before landmarks, and landmarks before the robot's footprint at that
+    pose (each stream keeps its recorded order: a stable sort), which is what
+    the live loop does (``add_scan``, ``add_landmarks``, then
+    ``add_footprint`` in each step), so replay reproduces live maps bit for
     bit. No MuJoCo is needed.
 
     Parameters
@@ -1401,6 +1402,9 @@ def replay(rec: Recording, spec: GridSpec, *, stereo_from_frames: bool = False,
         Ignore the recorded landmarks and detect them again from the
         recorded stereo frames (``Mapper.add_stereo``), e.g. to try another
         ``StereoConfig`` on the same drive.
+    footprint : (N, 2) array_like, optional
+        The chassis outline in the base frame: every recorded pose marks the
+        cells it covers free (``Mapper.add_footprint``), as a survey does.
     **mapper_kwargs
         Passed to ``Mapper(spec, **mapper_kwargs)`` (``sonar_model``,
         ``stereo_config``, ``t_o``).
@@ -1422,10 +1426,15 @@ def replay(rec: Recording, spec: GridSpec, *, stereo_from_frames: bool = False,
     events = [(s.time, 0, i) for i, s in enumerate(rec.scans)]
     stereo = rec.frames if stereo_from_frames else rec.landmarks
     events += [(e.time, 1, i) for i, e in enumerate(stereo)]
+    poses = np.asarray(rec.poses, dtype=np.float64).reshape(-1, 4)
+    if footprint is not None:
+        events += [(float(t), 2, i) for i, t in enumerate(poses[:, 0])]
     events.sort(key=lambda ev: (ev[0], ev[1]))
     mapper = Mapper(spec, **mapper_kwargs)
     for _, kind, i in events:
-        if kind == 0:
+        if kind == 2:
+            mapper.add_footprint(poses[i, 1:4], footprint)
+        elif kind == 0:
             mapper.add_scan(rec.scans[i])
         elif stereo_from_frames:
             mapper.add_stereo(rec.frames[i])

@@ -1,13 +1,21 @@
-"""The mapper: per-sensor Bayes and DS grids fed from one stream, fused on request."""
+"""The mapper: per-sensor Bayes and DS grids fed from one stream, fused on request.
+
+Besides the grids it owns what is read off them: every map variant over the
+whole grid or a window of it (:meth:`Mapper.layer`, :meth:`Mapper.maps`), the
+occupancy-like map a planner gets of each variant (:func:`planning_map`), and
+the robot's own footprint and driven track as free evidence
+(:func:`footprint_cells`, :meth:`Mapper.add_footprint`, :meth:`Mapper.add_track`).
+"""
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .bayes import BayesGrid
-from .combine import _check_t_o, bayes_fuse, ds_combine, pignistic
+from .bayes import FOOTPRINT_ERROR, BayesGrid, check_window
+from .combine import bayes_fuse, check_t_o, ds_combine, pignistic
 from .ds import DSGrid
 from .sonar import SonarModel, apply_scan
 from .types import GridSpec, Landmarks, SonarScan, StereoFrame
@@ -15,9 +23,169 @@ from .types import GridSpec, Landmarks, SonarScan, StereoFrame
 if TYPE_CHECKING:  # fusion.stereo is written separately and imported lazily
     from .stereo import StereoConfig
 
-__all__ = ["Mapper"]
+__all__ = ["MAP_NAMES", "PLANNING_MAPS", "Mapper", "footprint_cells", "planning_map"]
 
-_SENSORS = ("sonar", "sift", "fused")
+_SENSORS = ("sonar", "sift", "fused", "footprint")
+
+#: Keys of :meth:`Mapper.maps`, in order.
+MAP_NAMES = ("bayes_sonar", "bayes_sift", "bayes_fused", "ds_sonar", "ds_sift", "ds_fused",
+             "ds_m_o", "ds_m_e", "ds_m_oe", "ds_conflict")
+#: Map variants a planner can plan on (:func:`planning_map`).
+PLANNING_MAPS = MAP_NAMES[:-1]
+#: Layers of :meth:`Mapper.maps` each planning map is made of.
+_PLANNING_SOURCES = {name: (name,) for name in PLANNING_MAPS}
+_PLANNING_SOURCES["ds_m_oe"] = ("ds_m_o", "ds_m_oe")
+_METHODS = {"bayes": "bayes_fused", "ds": "ds_fused"}
+
+
+def _planning_from(name: str, get) -> np.ndarray:
+    """Build the planning map ``name`` from ``get(layer)``, the layers of :meth:`Mapper.maps`."""
+    if name == "ds_m_e":
+        return (np.float32(1.0) - np.asarray(get("ds_m_e"), dtype=np.float32)).astype(np.float32)
+    if name == "ds_m_oe":
+        return np.maximum(np.asarray(get("ds_m_o"), dtype=np.float32),
+                          np.asarray(get("ds_m_oe"), dtype=np.float32)).astype(np.float32)
+    return np.array(get(name), dtype=np.float32)
+
+
+def planning_map(name: str, maps) -> np.ndarray:
+    """Return the occupancy-like map (high = obstacle) a planner gets for variant ``name``.
+
+    - ``bayes_sonar``, ``bayes_sift``, ``bayes_fused``: P(occupied) as it is.
+    - ``ds_sonar``, ``ds_sift``, ``ds_fused``: the pignistic BetP(o) (the paper's Fig. 9).
+    - ``ds_m_o``: m_o read as P(occupied); cells without evidence (m_o = 0) look
+      free, as the black region the paper plans in (Fig. 6).
+    - ``ds_m_e``: 1 − m_e; cells without evidence count as obstacles (the robot
+      only drives where emptiness is confirmed, Fig. 7).
+    - ``ds_m_oe``: max(m_o, m_oe): a cell is blocked where it is probably occupied
+      or mostly unknown, so the path stays in the low-ignorance region the
+      paper plans in (Fig. 8) without crossing confirmed obstacles.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`PLANNING_MAPS`.
+    maps : mapping of str to array
+        The layers of :meth:`Mapper.maps` (e.g. saved maps loaded back); only
+        the ones ``name`` needs are read.
+
+    Returns
+    -------
+    ndarray, float32
+        A new array of the layers' shape. :meth:`Mapper.planning_map` gives
+        the same values straight from a mapper.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``name``, or ``maps`` lacking a layer it needs.
+    """
+    if name not in _PLANNING_SOURCES:
+        raise ValueError(f"no planning map called {name!r}; choose one of {PLANNING_MAPS}")
+    missing = [k for k in _PLANNING_SOURCES[name] if k not in maps]
+    if missing:
+        raise ValueError(f"planning map {name!r} needs the layer(s) {missing}, which maps lacks")
+    return _planning_from(name, maps.__getitem__)
+
+
+# --------------------------------------------------------------------------- footprint
+
+
+def _polygon(footprint) -> np.ndarray:
+    """``footprint`` as a counter-clockwise convex ``(K, 2)`` float64 polygon, or raise."""
+    p = np.asarray(footprint, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
+        raise ValueError("footprint must be a (K, 2) array of finite polygon vertices (x, y) "
+                         f"in the robot's frame, got shape {p.shape}")
+    # Drop repeated consecutive vertices, including a closing copy of the first.
+    keep = np.any(p != np.roll(p, 1, axis=0), axis=1)
+    p = p[keep]
+    if p.shape[0] < 3:
+        raise ValueError(f"footprint needs at least 3 distinct vertices, got {p.shape[0]}")
+    scale2 = float(np.ptp(p, axis=0).max()) ** 2
+    nxt = np.roll(p, -1, axis=0)
+    area = 0.5 * float(np.sum(p[:, 0] * nxt[:, 1] - nxt[:, 0] * p[:, 1]))
+    if abs(area) <= 1e-12 * scale2:
+        raise ValueError("footprint polygon has zero area")
+    if area < 0:
+        p = p[::-1].copy()
+    e_in = p - np.roll(p, 1, axis=0)
+    e_out = np.roll(p, -1, axis=0) - p
+    turn = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+    total = float(np.sum(np.arctan2(turn, np.sum(e_in * e_out, axis=1))))
+    if np.any(turn < -1e-12 * scale2) or abs(total - 2.0 * math.pi) > 1e-6:
+        raise ValueError("footprint polygon must be convex and simple (split a non-convex "
+                         "footprint into convex parts and add each)")
+    return p
+
+
+def _pose(pose, what: str = "pose") -> np.ndarray:
+    q = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if q.shape != (3,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"{what} must be three finite numbers (x, y, theta), got {pose!r}")
+    return q
+
+
+def _covered(spec: GridSpec, pose: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Flat indices (ascending) of the cells whose whole square lies inside ``poly`` at ``pose``."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    wx = pose[0] + c * poly[:, 0] - s * poly[:, 1]
+    wy = pose[1] + s * poly[:, 0] + c * poly[:, 1]
+    ox, oy = spec.origin
+    res = spec.resolution
+    rows, cols = spec.shape
+    # Candidate cells: those inside the polygon's bounding box, clipped to the
+    # grid in floating point first (a far-off pose must not overflow an int).
+    j0 = int(min(max(math.floor((wx.min() - ox) / res), 0.0), cols))
+    j1 = int(min(max(math.ceil((wx.max() - ox) / res), 0.0), cols))
+    i0 = int(min(max(math.floor((wy.min() - oy) / res), 0.0), rows))
+    i1 = int(min(max(math.ceil((wy.max() - oy) / res), 0.0), rows))
+    if j1 <= j0 or i1 <= i0:
+        return np.zeros(0, np.int64)
+    xc = ox + res * np.arange(j0, j1 + 1, dtype=np.float64)  # cell corners
+    yc = oy + res * np.arange(i0, i1 + 1, dtype=np.float64)
+    inside = np.ones((yc.size, xc.size), bool)
+    for k in range(wx.size):
+        ax, ay = wx[k], wy[k]
+        ex, ey = wx[(k + 1) % wx.size] - ax, wy[(k + 1) % wx.size] - ay
+        inside &= (ex * (yc[:, None] - ay) - ey * (xc[None, :] - ax)) >= 0.0
+    full = inside[:-1, :-1] & inside[1:, :-1] & inside[:-1, 1:] & inside[1:, 1:]
+    rr, cc = np.nonzero(full)
+    return ((rr + i0) * cols + (cc + j0)).astype(np.int64)
+
+
+def footprint_cells(spec: GridSpec, pose, footprint) -> np.ndarray:
+    """Cells fully covered by the robot's footprint polygon at ``pose``: flat indices, ascending.
+
+    A cell counts only if its whole square lies inside the polygon (closed,
+    evaluated in float64): for a convex polygon that is exactly "all four
+    corners inside". A cell the footprint only partly covers — e.g. a wall
+    cell the robot brushed — is never included. Cells off the grid are
+    dropped.
+
+    Parameters
+    ----------
+    spec : GridSpec
+        Grid geometry.
+    pose : array_like, shape (3,)
+        The robot's ``(x, y, θ)`` in the world frame.
+    footprint : array_like, shape (K, 2)
+        Convex polygon of the robot's outline in its own frame (x forward,
+        y left), vertices in either order; e.g. a box
+        ``[(-back, -right), (front, -right), (front, left), (-back, left)]``.
+
+    Raises
+    ------
+    ValueError
+        A pose that is not three finite numbers, or a footprint that is not a
+        convex, simple polygon of positive area.
+    """
+    if not isinstance(spec, GridSpec):
+        raise ValueError(f"footprint_cells needs a GridSpec, got {type(spec).__name__}")
+    return _covered(spec, _pose(pose), _polygon(footprint))
+
+
+# --------------------------------------------------------------------------- Mapper
 
 
 class Mapper:
@@ -28,8 +196,10 @@ class Mapper:
     and ``ds_sift`` (fed by :meth:`add_landmarks`). Fused maps are computed on
     request: Bayes by eqs. (4)–(5) (:func:`~fusion.bayes_fuse`), DS by
     Dempster's rule between the two sensor mass grids
-    (:func:`~fusion.ds_combine`). Deterministic: the same inputs in the same
-    order give bit-identical grids.
+    (:func:`~fusion.ds_combine`). :meth:`add_footprint` and :meth:`add_track`
+    certify the cells the robot's body covered as free in all four grids
+    (docs/fusion.md, "Footprint"). Deterministic: the same inputs in the
+    same order give bit-identical grids.
 
     Parameters
     ----------
@@ -45,8 +215,14 @@ class Mapper:
         rule 1 declares the cell occupied. With the grids clamped to
         P ≤ 0.97 (OctoMap), T_o ≥ 0.97 would disable rule 1, while a low T_o
         such as 0.6 turns every faint hint of either sensor into certainty
-        (on the built-in office survey it raised the fused map's Brier score
-        from 0.28 to 0.33; see docs/fusion.md).
+        (a worse Brier score of the fused map; docs/fusion.md shows how to
+        measure it on a recorded survey).
+    footprint_error : float
+        Probability ε that the footprint wrongly certifies a cell free (pose
+        error, or an obstacle placed there later), 0 < ε < 1 − 0.97; default
+        1e-3. A certified cell's P(occupied) and BetP stay at most
+        :func:`~fusion.bayes.certified_bound` (ε, 0.97) (about 0.03 at the
+        default) whatever later sensor evidence says.
     """
 
     def __init__(
@@ -56,6 +232,7 @@ class Mapper:
         sonar_model: SonarModel | None = None,
         stereo_config: StereoConfig | None = None,
         t_o: float = 0.9,
+        footprint_error: float = FOOTPRINT_ERROR,
     ) -> None:
         if not isinstance(spec, GridSpec):
             raise ValueError(f"Mapper needs a GridSpec, got {type(spec).__name__}")
@@ -64,14 +241,23 @@ class Mapper:
         self.spec = spec
         self.sonar_model = sonar_model if sonar_model is not None else SonarModel()
         self.stereo_config = stereo_config
-        self.t_o = _check_t_o(t_o)
-        self.bayes_sonar = BayesGrid(spec)
-        self.bayes_sift = BayesGrid(spec)
-        self.ds_sonar = DSGrid(spec)
-        self.ds_sift = DSGrid(spec)
+        self.t_o = check_t_o(t_o)
+        self.bayes_sonar = BayesGrid(spec, footprint_error=footprint_error)
+        self.bayes_sift = BayesGrid(spec, footprint_error=footprint_error)
+        self.footprint_error = self.bayes_sonar.footprint_error
+        cap = self.bayes_sonar.certified_max
+        self.ds_sonar = DSGrid(spec, footprint_error=footprint_error, certified_max=cap)
+        self.ds_sift = DSGrid(spec, footprint_error=footprint_error, certified_max=cap)
+
+    @property
+    def certified_max(self) -> float:
+        """Highest P(occupied) / BetP a cell certified by the footprint can reach (< ½)."""
+        return self.bayes_sonar.certified_max
+
+    # ------------------------------------------------------------------ evidence
 
     def add_scan(self, scan: SonarScan) -> int:
-        """Apply a sonar scan to ``bayes_sonar`` and ``ds_sonar`` (one pass, shared evidence).
+        """Apply a sonar scan to ``bayes_sonar`` and ``ds_sonar`` (shared evidence, computed once).
 
         Returns the number of cell evidences applied to each grid.
         """
@@ -96,48 +282,179 @@ class Mapper:
         self.add_landmarks(lm)
         return lm
 
-    def bayes_fused(self) -> np.ndarray:
-        """``(H, W)`` float32 fused P(occupied), eqs. (4)–(5) with rule 1."""
-        return bayes_fuse(self.bayes_sonar.prob(), self.bayes_sift.prob(), self.t_o)
+    def _certify(self, cells: np.ndarray) -> None:
+        for g in (self.bayes_sonar, self.bayes_sift, self.ds_sonar, self.ds_sift):
+            g.certify_free(cells)
 
-    def ds_fused(self) -> tuple[np.ndarray, np.ndarray]:
+    def add_footprint(self, pose, footprint) -> int:
+        """Certify free the cells the robot's footprint fully covers at ``pose``, in all four grids.
+
+        The cells are those of :func:`footprint_cells` (whole cell square
+        inside the polygon; partly covered cells are untouched). Each grid
+        applies its ``certify_free``: Bayes adds logit ε once per cell and
+        shifts the cell's clamp by it, DS combines the mass (0, 1 − 2ε, 2ε)
+        once, both matched as sensor evidence is (P_s = BetP = ε); afterwards
+        no sensor evidence raises the cell above :attr:`certified_max`. The
+        cells count as observed. Call it at every pose the robot occupies
+        (e.g. once per control step, after that step's sensor updates);
+        repeats change nothing.
+
+        Parameters
+        ----------
+        pose : array_like, shape (3,)
+            The robot's ``(x, y, θ)``, world frame.
+        footprint : array_like, shape (K, 2)
+            Convex outline polygon in the robot's frame (see :func:`footprint_cells`).
+
+        Returns
+        -------
+        int
+            The number of cells fully covered (certified before or now).
+
+        Raises
+        ------
+        ValueError
+            A bad pose or footprint (every grid unchanged).
+        """
+        cells = footprint_cells(self.spec, pose, footprint)
+        self._certify(cells)
+        return int(cells.shape[0])
+
+    def add_track(self, poses, footprint) -> int:
+        """:meth:`add_footprint` at every pose of a driven track, ``(T, 3)`` ``(x, y, θ)`` rows.
+
+        Only the given poses count: the motion between two of them is not
+        interpolated (its path is unknown), so pass poses as dense as the
+        control steps. The result equals calling :meth:`add_footprint` pose
+        after pose. Returns the number of distinct cells covered; raises
+        ``ValueError`` on a bad pose or footprint before any grid changes.
+        """
+        q = np.asarray(poses, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != 3 or not np.all(np.isfinite(q)):
+            raise ValueError("poses must be a (T, 3) array of finite (x, y, theta) rows, got "
+                             f"shape {q.shape}")
+        poly = _polygon(footprint)
+        parts = [_covered(self.spec, p, poly) for p in q]
+        cells = np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
+        self._certify(cells)
+        return int(cells.shape[0])
+
+    # ------------------------------------------------------------------ maps
+
+    def bayes_fused(self, window=None) -> np.ndarray:
+        """``(H, W)`` float32 fused P(occupied), eqs. (4)–(5) with rule 1.
+
+        ``window=(rows, cols)`` (slices) computes only ``bayes_fused()[rows, cols]``,
+        bit for bit the same values (every rule is cell by cell).
+        """
+        return bayes_fuse(self.bayes_sonar.prob(window), self.bayes_sift.prob(window), self.t_o)
+
+    def ds_fused(self, window=None) -> tuple[np.ndarray, np.ndarray]:
         """Dempster's rule between ``ds_sonar`` and ``ds_sift``: ``(masses (H,W,3), K (H,W))``.
 
-        MODEL.md eqs. (11)–(12) corrected, via :func:`~fusion.ds_combine`
+        Eqs. (11)–(12) corrected (docs/model.md), via :func:`~fusion.ds_combine`
         (Yager's rule where the two grids are in total conflict, K = 1).
+        ``window=(rows, cols)`` combines that crop only (same values).
         """
-        return ds_combine(self.ds_sonar.masses, self.ds_sift.masses)
+        if window is None:
+            return ds_combine(self.ds_sonar.masses, self.ds_sift.masses)
+        w = check_window(window)
+        return ds_combine(self.ds_sonar.masses[w], self.ds_sift.masses[w])
 
-    def maps(self) -> dict[str, np.ndarray]:
-        """Every map as ``(H, W)`` float32.
+    def layer(self, name: str, window=None) -> np.ndarray:
+        """One entry of :meth:`maps`, computed alone (``window=(rows, cols)``: that crop only).
 
-        Keys: "bayes_sonar", "bayes_sift", "bayes_fused" (P(occupied));
-        "ds_sonar", "ds_sift", "ds_fused" (BetP(o) = m_o + m_oe/2, MODEL.md
-        Fig. 9); "ds_m_o", "ds_m_e",
-        "ds_m_oe" (masses of the fused DS map) and "ds_conflict" (the K of
-        the sonar-vs-SIFT combination, in [0, 1]; the per-grid accumulated
-        conflict layers are ``ds_sonar.conflict`` and ``ds_sift.conflict``).
+        Equal, bit for bit, to ``maps()[name][rows, cols]`` without computing
+        the other maps or the rest of the grid.
+
+        Raises
+        ------
+        ValueError
+            An unknown ``name`` or a window that is not a pair of slices.
         """
-        m, k = self.ds_fused()
+        if name == "bayes_sonar":
+            return self.bayes_sonar.prob(window)
+        if name == "bayes_sift":
+            return self.bayes_sift.prob(window)
+        if name == "bayes_fused":
+            return self.bayes_fused(window)
+        if name == "ds_sonar":
+            return self.ds_sonar.pignistic(window)
+        if name == "ds_sift":
+            return self.ds_sift.pignistic(window)
+        if name in ("ds_fused", "ds_m_o", "ds_m_e", "ds_m_oe", "ds_conflict"):
+            return self._ds_layers(self.ds_fused(window))[name]
+        raise ValueError(f"no map called {name!r}; choose one of {MAP_NAMES}")
+
+    @staticmethod
+    def _ds_layers(fused: tuple[np.ndarray, np.ndarray]) -> dict[str, np.ndarray]:
+        m, k = fused
+        return {"ds_fused": pignistic(m), "ds_m_o": m[..., 0].copy(), "ds_m_e": m[..., 1].copy(),
+                "ds_m_oe": m[..., 2].copy(), "ds_conflict": k}
+
+    def maps(self, window=None) -> dict[str, np.ndarray]:
+        """Every map as ``(H, W)`` float32 (``window=(rows, cols)``: that crop of each).
+
+        Keys (:data:`MAP_NAMES`): "bayes_sonar", "bayes_sift", "bayes_fused"
+        (P(occupied)); "ds_sonar", "ds_sift", "ds_fused" (BetP(o) = m_o +
+        m_oe/2, the paper's Fig. 9); "ds_m_o", "ds_m_e", "ds_m_oe" (masses of
+        the fused DS map) and "ds_conflict" (the K of the sonar-vs-SIFT
+        combination, in [0, 1]; the per-grid accumulated conflict layers are
+        ``ds_sonar.conflict`` and ``ds_sift.conflict``).
+        """
+        ps, pf = self.bayes_sonar.prob(window), self.bayes_sift.prob(window)
         return {
-            "bayes_sonar": self.bayes_sonar.prob(),
-            "bayes_sift": self.bayes_sift.prob(),
-            "bayes_fused": self.bayes_fused(),
-            "ds_sonar": self.ds_sonar.pignistic(),
-            "ds_sift": self.ds_sift.pignistic(),
-            "ds_fused": pignistic(m),
-            "ds_m_o": m[..., 0].copy(),
-            "ds_m_e": m[..., 1].copy(),
-            "ds_m_oe": m[..., 2].copy(),
-            "ds_conflict": k,
+            "bayes_sonar": ps,
+            "bayes_sift": pf,
+            "bayes_fused": bayes_fuse(ps, pf, self.t_o),
+            "ds_sonar": self.ds_sonar.pignistic(window),
+            "ds_sift": self.ds_sift.pignistic(window),
+            **self._ds_layers(self.ds_fused(window)),
         }
 
+    def fused_window(self, method: str, rows: slice, cols: slice) -> np.ndarray:
+        """Return the fused map of ``method`` over ``grid[rows, cols]``, float32 in [0, 1].
+
+        ``method="bayes"``: ``bayes_fused`` (P(occupied)); ``"ds"``:
+        ``ds_fused`` (BetP(o)). Equal, bit for bit, to
+        ``maps()[method + "_fused"][rows, cols]``, at the cost of the window.
+        """
+        if method not in _METHODS:
+            raise ValueError(f"method must be 'bayes' or 'ds', got {method!r}")
+        return self.layer(_METHODS[method], (rows, cols))
+
+    def planning_map(self, name: str, window=None) -> np.ndarray:
+        """Return the map a planner gets for variant ``name`` (:func:`planning_map` of this mapper).
+
+        Equal, bit for bit, to ``planning_map(name, self.maps())``, computing
+        only the layers ``name`` needs (``window=(rows, cols)``: that crop).
+        """
+        if name not in _PLANNING_SOURCES:
+            raise ValueError(f"no planning map called {name!r}; choose one of {PLANNING_MAPS}")
+        if name in ("ds_m_o", "ds_m_e", "ds_m_oe"):
+            layers = self._ds_layers(self.ds_fused(window))
+            return _planning_from(name, layers.__getitem__)
+        return _planning_from(name, lambda k: self.layer(k, window))
+
+    # ------------------------------------------------------------------ coverage
+
+    @property
+    def certified(self) -> np.ndarray:
+        """``(H, W)`` bool: cells certified free by the footprint (a copy)."""
+        return self.bayes_sonar.certified
+
     def observed(self, sensors: str = "fused") -> np.ndarray:
-        """``(H, W)`` bool: cells with any evidence from "sonar", "sift" or either ("fused")."""
+        """``(H, W)`` bool: cells with evidence from "sonar", "sift", either ("fused") or the body.
+
+        The footprint's cells count as observed in every grid, so they are in
+        all of "sonar", "sift" and "fused"; "footprint" gives them alone.
+        """
         if sensors == "sonar":
             return self.bayes_sonar.observed
         if sensors == "sift":
             return self.bayes_sift.observed
         if sensors == "fused":
             return self.bayes_sonar.observed | self.bayes_sift.observed
+        if sensors == "footprint":
+            return self.certified
         raise ValueError(f"sensors must be one of {_SENSORS}, got {sensors!r}")

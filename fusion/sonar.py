@@ -1,91 +1,45 @@
 """Sonar inverse sensor model: occupied and empty evidence over one beam's footprint.
 
-Implements MODEL.md eqs. (1)–(3), corrected (Elfes free-space fall-off, κ(r) =
-min(1, r_ref/r) instead of 1/r, angular weight A_n), and the fused scan update
-that feeds a Bayes and a Dempster-Shafer grid from the same evidence in one
-pass. Work per beam is over the beam's bounding box clipped to the grid (never
-wrapped), so its cost grows with the beam's area, not with the grid.
+Implements eqs. (1)–(3), corrected as in docs/model.md (Elfes free-space fall-off, κ(r) =
+min(1, r_ref/r) instead of 1/r, angular weight A_n), and the scan update
+that feeds a Bayes and a Dempster-Shafer grid from the same evidence, computed
+once (:func:`scan_evidence`, :func:`apply_scan`); each grid applies it with its
+own update. Work per beam is over the beam's bounding box clipped to the grid
+(never wrapped), so its cost grows with the beam's area, not with the grid.
 
 The hot loops are numba kernels compiled with ``cache=True``; see
-:func:`cached_njit` for what happens on a read-only install.
+:func:`fusion.numba_cache.cached_njit` for what happens on a read-only install
+(``fusion.sonar.cached_njit`` is the same function).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import warnings
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from .numba_cache import cached_njit
 from .types import CellEvidence, GridSpec, SonarScan
 
 __all__ = [
     "BeamEvidence",
     "SonarModel",
+    "apply_scan",
+    "cached_njit",
+    "scan_evidence",
     "sonar_evidence",
     "sonar_evidence_dense",
 ]
 
 #: Cells closer than this to the transducer (metres) are untouched: the bearing
-#: of a cell centre on top of the sensor is undefined (MODEL.md's δ = 0 case).
+#: of a cell centre on top of the sensor is undefined (the δ = 0 case).
 DELTA_MIN = 1e-9
-#: P_s is kept inside [P_EPS, 1 - P_EPS] before its logit, so evidence of
-#: exactly 1 (possible from hand-made CellEvidence) saturates instead of
-#: producing an infinite log-odds.
-P_EPS = 1e-6
-#: Total-conflict threshold (MODEL.md: "where 1 − K is below a tiny threshold
-#: the update must be skipped or handled by a named rule"). Where the
-#: normaliser 1 − K falls below this, a grid update (one reading into the
-#: accumulated state) is skipped, and the combination of two maps
-#: (``ds_combine``) uses Yager's rule; docs/fusion.md gives the reasons.
-K_FLOOR = 1e-6
-
-
-def cached_njit(fn=None, **kwargs):
-    """``numba.njit(cache=True)`` that survives an install where no cache can be written.
-
-    numba stores its cache in ``__pycache__`` next to the source, else in the
-    directory ``NUMBA_CACHE_DIR`` names, else in the user cache directory
-    (``~/.cache/numba``), using the first that is writable; when none is, it
-    raises ``RuntimeError`` at decoration time. Then this decorator compiles
-    without a cache instead (the code still works; each new process pays the
-    compile on first call) and warns once per process, not once per kernel.
-    Set ``NUMBA_CACHE_DIR`` to a writable folder to keep caching on a
-    read-only install. Nothing is compiled at decoration (import) time.
-    Kernels use ``error_model="numpy"`` (IEEE division, no per-division
-    checks); every division in them has a guarded denominator.
-    """
-    kwargs.setdefault("error_model", "numpy")  # no ZeroDivisionError checks in hot loops
-
-    def wrap(f):
-        global _CACHE_WARNED
-        try:
-            return numba.njit(cache=True, **kwargs)(f)
-        except RuntimeError as exc:  # no cache locator available
-            if not _CACHE_WARNED:
-                _CACHE_WARNED = True
-                warnings.warn(
-                    f"numba cannot cache {f.__name__} ({exc}); fusion's kernels are compiled "
-                    "without a cache (each new process compiles them on first use). "
-                    "Set NUMBA_CACHE_DIR to a writable directory (now "
-                    f"{os.environ.get('NUMBA_CACHE_DIR', 'unset')}).",
-                    stacklevel=2,
-                )
-            return numba.njit(cache=False, **kwargs)(f)
-
-    return wrap if fn is None else wrap(fn)
-
-
-#: Whether :func:`cached_njit` has warned about a missing cache in this process.
-_CACHE_WARNED = False
 
 
 @dataclass(frozen=True)
 class SonarModel:
-    """Parameters of the sonar inverse model (MODEL.md eqs. (1)–(3), corrected).
+    """Parameters of the sonar inverse model (eqs. (1)–(3), corrected; docs/model.md).
 
     Parameters
     ----------
@@ -159,7 +113,7 @@ class SonarModel:
         return cls(**kw)
 
     def epsilon_for(self, spec: GridSpec) -> float:
-        """Return the effective ε on ``spec``: at least one cell (MODEL.md)."""
+        """Return the effective ε on ``spec``: at least one cell (docs/model.md)."""
         return max(self.epsilon, spec.resolution)
 
     def _params(self, spec: GridSpec) -> tuple:
@@ -266,7 +220,7 @@ def _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols):
 def _beam_setup(r, echo, eps, mu, rmax, r_ref, free_mode, w_ne):
     """Per-beam constants: ``(use, has_band, r_far, free_end, kappa, w_free)``.
 
-    MODEL.md edge cases: r < μ → invalid, skipped; no echo or r ≥ R_max → no
+    Edge cases (docs/model.md): r < μ → invalid, skipped; no echo or r ≥ R_max → no
     occupied band, free-only update to R_max with weight ``w_ne`` (or skip);
     r − ε ≤ μ → no free region (free_end ≤ μ disables it, no division).
     """
@@ -362,75 +316,6 @@ def _cell_phi(dx, dy, c, s, r, has_band, r_far, free_end, kappa, w_free, half, t
 
 
 @cached_njit
-def _bayes_cell(lo, obs, i, j, po, pe, lo_min, lo_max):
-    """Log-odds update l += logit(P_s) − l0, l0 = 0, clamped (MODEL.md eqs. (4)–(5) section).
-
-    P_s = ½ + ½(Φ_o − Φ_e) (MODEL.md, "From evidence to each grid"), kept in
-    [P_EPS, 1 − P_EPS] so that Φ = 1 saturates instead of giving ±inf.
-    """
-    # logit(½ + ½x) = log((1 + x)/(1 − x)), x = Φ_o − Φ_e; float32 log is
-    # accurate enough for a float32 grid and about twice as fast as double.
-    x = min(max(po - pe, 2.0 * P_EPS - 1.0), 1.0 - 2.0 * P_EPS)
-    inc = math.log(np.float32((1.0 + x) / (1.0 - x)))
-    v = lo[i, j] + inc
-    lo[i, j] = min(max(v, lo_min), lo_max)
-    obs[i, j] = True
-
-
-@cached_njit
-def _ds_cell(m, kk, obs, i, j, so, se):
-    """Dempster's rule, MODEL.md eqs. (11)–(12) corrected, grid G with sensor S, in place.
-
-    The unnormalised masses are divided by their own sum, which equals 1 − K
-    when both inputs sum to 1 and also removes float32 drift. **Total conflict
-    rule (skip)**: where that normaliser is below ``K_FLOOR`` (K = 1 needs
-    m_o = 1 on one side and m_e = 1 on the other) the reading is dropped as
-    an outlier: the cell keeps its masses, K is still added to the conflict
-    layer and the cell is marked observed. No division by zero, no NaN.
-    """
-    go = float(m[i, j, 0])
-    ge = float(m[i, j, 1])
-    gu = float(m[i, j, 2])
-    # Evidence may sum to 1 + 1e-6 (float32 rounding, CellEvidence tolerance).
-    su = max(1.0 - so - se, 0.0)
-    k = go * se + ge * so
-    kk[i, j] += k
-    obs[i, j] = True
-    no = go * so + go * su + gu * so
-    ne = ge * se + ge * su + gu * se
-    nu = gu * su
-    tot = no + ne + nu
-    if tot < K_FLOOR:
-        return
-    m[i, j, 0] = no / tot
-    m[i, j, 1] = ne / tot
-    m[i, j, 2] = nu / tot
-
-
-# Sparse-evidence kernels live here, next to the per-cell updates they call:
-# numba's cache is invalidated per source file, so a cached caller in another
-# file could keep a stale inlined copy of a changed callee.
-
-
-@cached_njit
-def _bayes_cells_kernel(lo, obs, index, phi_o, phi_e, lo_min, lo_max):
-    cols = lo.shape[1]
-    for k in range(index.shape[0]):
-        i = index[k] // cols
-        j = index[k] - i * cols
-        _bayes_cell(lo, obs, i, j, float(phi_o[k]), float(phi_e[k]), lo_min, lo_max)
-
-
-@cached_njit
-def _ds_cells_kernel(m, kk, obs, index, phi_o, phi_e):
-    cols = m.shape[1]
-    for k in range(index.shape[0]):
-        i = index[k] // cols
-        j = index[k] - i * cols
-        _ds_cell(m, kk, obs, i, j, float(phi_o[k]), float(phi_e[k]))
-
-
-@cached_njit
 def _beam_kernel(xs, ys, th, r, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
                  ox, oy, res, r0, c0, out_o, out_e):
     """Fill one beam's window with Φ_o, Φ_e (used by :func:`sonar_evidence`)."""
@@ -454,15 +339,55 @@ def _beam_kernel(xs, ys, th, r, echo, half, eps, mu, rmax, m_max, r_ref, free_mo
 
 
 @cached_njit
-def _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
-                 ox, oy, res, rows, cols,
-                 do_bayes, lo, lo_obs, lo_min, lo_max,
-                 do_ds, masses, conflict, ds_obs):
-    """Apply a whole scan, beam after beam, to a Bayes and/or a DS grid in one pass.
+def _row_cols(i, xs, ys, c, s, tan_half, r_far, ox, oy, res, bc0, bc1):
+    """Candidate columns ``(j0, j1)`` (inclusive; j0 > j1: none) where row i meets a sector.
 
-    Returns the number of cell evidences applied (per grid).
+    One cell of margin each side of the analytic span: the exact per-cell
+    test in :func:`_cell_phi` decides.
     """
-    n_upd = 0
+    dy = oy + (i + 0.5) * res - ys
+    lo_dx, hi_dx = _row_span(dy, c, s, tan_half, r_far)
+    if lo_dx > hi_dx:
+        return 1, 0
+    j0 = max(math.floor((xs + lo_dx - ox) / res - 0.5) - 1.0, float(bc0))
+    j1 = min(math.ceil((xs + hi_dx - ox) / res - 0.5) + 1.0, float(bc1))
+    return int(j0), int(j1)
+
+
+@cached_njit
+def _scan_capacity(poses, ranges, echo, half, eps, mu, rmax, r_ref, free_mode, w_ne,
+                   ox, oy, res, rows, cols):
+    """Count the candidate cells of a scan: an upper bound on its evidence entries."""
+    total = 0
+    tan_half = math.tan(half)
+    for n in range(ranges.shape[0]):
+        xs = poses[n, 0]
+        ys = poses[n, 1]
+        th = poses[n, 2]
+        use, _, r_far, _, _, _ = _beam_setup(ranges[n], echo[n], eps, mu, rmax, r_ref,
+                                             free_mode, w_ne)
+        if not use:
+            continue
+        br0, br1, bc0, bc1 = _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols)
+        c = math.cos(th)
+        s = math.sin(th)
+        for i in range(br0, br1 + 1):
+            j0, j1 = _row_cols(i, xs, ys, c, s, tan_half, r_far, ox, oy, res, bc0, bc1)
+            if j1 >= j0:
+                total += j1 - j0 + 1
+    return total
+
+
+@cached_njit
+def _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
+                 ox, oy, res, rows, cols, out_idx, out_o, out_e):
+    """Write a whole scan's evidence, beam after beam, into ``out_*``; return the count.
+
+    The outputs need room for :func:`_scan_capacity` entries. Entries are flat
+    C-order cell indices with float32 Φ_o, Φ_e, in the order the grids must
+    apply them; a cell appears once per beam that touches it.
+    """
+    n_out = 0
     tan_half = math.tan(half)
     for n in range(ranges.shape[0]):
         xs = poses[n, 0]
@@ -479,28 +404,18 @@ def _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mo
         s = math.sin(th)
         for i in range(br0, br1 + 1):
             dy = oy + (i + 0.5) * res - ys
-            lo_dx, hi_dx = _row_span(dy, c, s, tan_half, r_far)
-            if lo_dx > hi_dx:
-                continue
-            # One cell of margin: the exact per-cell test below decides.
-            j0 = max(math.floor((xs + lo_dx - ox) / res - 0.5) - 1.0, float(bc0))
-            j1 = min(math.ceil((xs + hi_dx - ox) / res - 0.5) + 1.0, float(bc1))
-            for j in range(int(j0), int(j1) + 1):
+            j0, j1 = _row_cols(i, xs, ys, c, s, tan_half, r_far, ox, oy, res, bc0, bc1)
+            for j in range(j0, j1 + 1):
                 dx = ox + (j + 0.5) * res - xs
                 po, pe = _cell_phi(dx, dy, c, s, r, has_band, r_far, free_end, kappa, w_free,
                                    half, tan_half, eps, mu, m_max)
                 if po == 0.0 and pe == 0.0:
                     continue
-                # Round to float32 first so the scan path and the CellEvidence
-                # path (float32 by contract) give bit-identical grids.
-                po = float(np.float32(po))
-                pe = float(np.float32(pe))
-                n_upd += 1
-                if do_bayes:
-                    _bayes_cell(lo, lo_obs, i, j, po, pe, lo_min, lo_max)
-                if do_ds:
-                    _ds_cell(masses, conflict, ds_obs, i, j, po, pe)
-    return n_upd
+                out_idx[n_out] = i * cols + j
+                out_o[n_out] = po
+                out_e[n_out] = pe
+                n_out += 1
+    return n_out
 
 
 # --------------------------------------------------------------------------- Python API
@@ -516,7 +431,7 @@ def _check_reading(r: float, name: str = "range") -> float:
 def sonar_evidence(
     model: SonarModel, pose, r: float, no_echo: bool, spec: GridSpec
 ) -> BeamEvidence:
-    """Evidence of one sonar reading over its footprint (MODEL.md eqs. (1)–(3), corrected).
+    """Evidence of one sonar reading over its footprint (eqs. (1)–(3), corrected).
 
     Φ_e = F_s·A_n and Φ_o = O_s·A_n, each clipped to [0, m_max], with
     F_s = 1 − ((δ − μ)/(r − ε − μ))² on [μ, r − ε] (eq. (1) corrected),
@@ -524,7 +439,7 @@ def sonar_evidence(
     (eq. (2) corrected) and A_n = 1 − (2φ/Ψ)² for |φ| ≤ Ψ/2 (eq. (3)).
     Evidence is evaluated at cell centres.
 
-    Edge cases (MODEL.md):
+    Edge cases (docs/model.md):
 
     - r < μ (echo reading): invalid, skipped (empty window).
     - r − ε ≤ μ: no free region, only the occupied band.
@@ -533,8 +448,8 @@ def sonar_evidence(
       R_max) scaled by ``no_echo_weight``, with "skip" an empty window. The
       value of ``r`` is not used then (it may be anything, even NaN).
     - δ < μ, and the transducer's own cell centre (δ = 0): untouched.
-    - ε below the grid resolution is widened to one cell (departure:
-      MODEL.md asks for ε ≥ one cell; we clamp instead of refusing).
+    - ε below the grid resolution is widened to one cell (rather than
+      refusing the model), so the band cannot fall between cell centres.
 
     Parameters
     ----------
@@ -590,7 +505,7 @@ def sonar_evidence_dense(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Evaluate the same model with numpy over the whole grid (the reference).
 
-    A straightforward vectorized transcription of MODEL.md eqs. (1)–(3),
+    A straightforward vectorized transcription of eqs. (1)–(3) (docs/model.md),
     independent of the numba kernels; used by the tests as a second
     computation and by ``benchmarks/bench_fusion.py`` as the speed reference.
     Same edge-case rules as :func:`sonar_evidence`.
@@ -656,6 +571,57 @@ def _scan_arrays(scan: SonarScan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.ascontiguousarray(scan.poses, dtype=np.float64), ranges, echo
 
 
+def scan_evidence(
+    scan: SonarScan, model: SonarModel | None, spec: GridSpec
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evidence of a whole scan in the order the grids apply it, beam after beam.
+
+    The same model, edge cases and float32 rounding as :func:`sonar_evidence`
+    (eqs. (1)–(3), corrected), computed in one pass over each beam's
+    footprint. A cell appears once per beam that touches it, so feed the
+    result to ``update_sequence`` (which applies entries in order), not to
+    ``update_cells`` (one entry per cell).
+
+    Parameters
+    ----------
+    scan : SonarScan
+        The readings; validated as a whole first.
+    model : SonarModel or None
+        ``None`` uses :meth:`SonarModel.from_scan`.
+    spec : GridSpec
+        Grid geometry.
+
+    Returns
+    -------
+    index : (n,) int64
+        Flat C-order cell indices.
+    phi_o, phi_e : (n,) float32
+        Occupied and empty evidence of each entry.
+
+    Raises
+    ------
+    ValueError
+        If ``scan`` is not a SonarScan or an echo reading's range is NaN,
+        infinite or negative.
+    """
+    if model is None:
+        model = SonarModel.from_scan(scan)
+    if not isinstance(spec, GridSpec):
+        raise ValueError(f"scan_evidence needs a GridSpec, got {type(spec).__name__}")
+    poses, ranges, echo = _scan_arrays(scan)
+    half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne = model._params(spec)
+    ox, oy = spec.origin
+    rows, cols = spec.shape
+    cap = _scan_capacity(poses, ranges, echo, half, eps, mu, rmax, r_ref, free_mode, w_ne,
+                         ox, oy, spec.resolution, rows, cols)
+    index = np.empty(cap, np.int64)
+    phi_o = np.empty(cap, np.float32)
+    phi_e = np.empty(cap, np.float32)
+    n = _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
+                     ox, oy, spec.resolution, rows, cols, index, phi_o, phi_e)
+    return index[:n], phi_o[:n], phi_e[:n]
+
+
 def apply_scan(
     scan: SonarScan,
     model: SonarModel | None,
@@ -666,45 +632,28 @@ def apply_scan(
 ) -> int:
     """Apply one scan to a :class:`~fusion.BayesGrid` and/or a :class:`~fusion.DSGrid`.
 
-    One pass over each beam's footprint computes the evidence once (MODEL.md
-    eqs. (1)–(3), corrected, as in :func:`sonar_evidence`, same edge cases)
-    and feeds both grids (used by :class:`~fusion.Mapper`): the Bayes
-    log-odds update with P_s = ½ + ½(Φ_o − Φ_e) and Dempster's rule, eqs.
-    (11)–(12) corrected, with the skip rule at total conflict. The whole scan is validated
-    before any grid changes. ``model=None`` uses :meth:`SonarModel.from_scan`.
+    The evidence is computed once (:func:`scan_evidence`) and each grid
+    applies it with its own ``update_sequence``: the Bayes log-odds update
+    with P_s = ½ + ½(Φ_o − Φ_e), and Dempster's rule, eqs. (11)–(12)
+    corrected, with the skip rule at total conflict. The whole scan is
+    validated before any grid changes. ``model=None`` uses
+    :meth:`SonarModel.from_scan`.
 
     Returns
     -------
     int
         Number of (cell, beam) evidences applied to each grid.
+
+    Raises
+    ------
+    ValueError
+        A bad scan (see :func:`scan_evidence`) or a grid on another ``spec``.
     """
-    if model is None:
-        model = SonarModel.from_scan(scan)
-    poses, ranges, echo = _scan_arrays(scan)
-    half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne = model._params(spec)
     for g in (bayes, ds):
         if g is not None and g.spec != spec:
             raise ValueError(f"grid spec {g.spec} differs from {spec}")
-    if bayes is not None:
-        lo, lo_obs, lo_min, lo_max = bayes.log_odds, bayes._observed, bayes.lo_min, bayes.lo_max
-    else:
-        lo, lo_obs, lo_min, lo_max = _E2, _B2, 0.0, 0.0
-    if ds is not None:
-        masses, conflict, ds_obs = ds.masses, ds.conflict, ds._observed
-    else:
-        masses, conflict, ds_obs = _E3, _E2, _B2
-    ox, oy = spec.origin
-    rows, cols = spec.shape
-    return int(
-        _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
-                     ox, oy, spec.resolution, rows, cols,
-                     bayes is not None, lo, lo_obs, lo_min, lo_max,
-                     ds is not None, masses, conflict, ds_obs)
-    )
-
-
-# Placeholders of the right dtype/ndim for a grid that is not updated (one
-# compiled signature serves every call).
-_E2 = np.zeros((0, 0), np.float32)
-_E3 = np.zeros((0, 0, 3), np.float32)
-_B2 = np.zeros((0, 0), np.bool_)
+    index, phi_o, phi_e = scan_evidence(scan, model, spec)
+    for g in (bayes, ds):
+        if g is not None:
+            g.update_sequence(index, phi_o, phi_e)
+    return int(index.shape[0])

@@ -691,27 +691,12 @@ class OfficeNavEnv(gym.Env):
     def _fused_window(self, rows: slice, cols: slice) -> np.ndarray:
         """Return the selected fused map over ``grid[rows, cols]``, float32 in [0, 1].
 
-        The fusion rules are cell by cell, so a window computed alone is
-        bit-identical to the same window of the whole map (tested); the
-        per-step crop costs its window instead of the grid.
+        :meth:`fusion.Mapper.fused_window`: the fusion rules are cell by cell,
+        so a window computed alone is bit-identical to the same window of the
+        whole map; the per-step crop costs its window instead of the grid.
         """
         assert self._mapper is not None
-        mp = self._mapper
-        if self._fusion == "bayes":
-            # BayesGrid.prob() on the window: P = 1 / (1 + e^(−l)), float32.
-            p1 = (1.0 / (1.0 + np.exp(-mp.bayes_sonar.log_odds[rows, cols]))).astype(np.float32)
-            if self._use_sift:
-                p2 = (1.0 / (1.0 + np.exp(-mp.bayes_sift.log_odds[rows, cols]))).astype(np.float32)
-                m = fusion.bayes_fuse(p1, p2, mp.t_o)
-            else:
-                # The SIFT grid stays at P = ½, neutral in eq. (5): the fused map
-                # is threshold(P_sonar) exactly (t·½ / (t·½ + (1 − t)·½) = t in
-                # float64 for a float32 t), at half the cost.
-                m = fusion.threshold(p1, mp.t_o)
-        else:
-            masses, _ = fusion.ds_combine(mp.ds_sonar.masses[rows, cols],
-                                          mp.ds_sift.masses[rows, cols])
-            m = fusion.pignistic(masses)
+        m = self._mapper.fused_window(self._fusion, rows, cols)
         return np.clip(np.asarray(m, dtype=np.float32), 0.0, 1.0)
 
     def map_metrics(self) -> dict[str, dict[str, float]]:
@@ -885,6 +870,11 @@ class OfficeNavEnv(gym.Env):
         if stereo_due:
             lm = self._mapper.add_stereo(self._frame)
             self._landmarks = [*self._landmarks[-4:], lm]
+        # The robot stands here: the cells its chassis covers are free, in both
+        # methods alike, so no map ever blocks the robot's own cell.
+        x0, x1, y0, y1 = self._world.robot_footprint
+        self._mapper.add_footprint(self._world.pose(),
+                                   [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
         self._map_cache = None
 
     def _stereo(self):

@@ -16,8 +16,8 @@ import os
 
 import numpy as np
 
-__all__ = ["RECORD_FORMATS", "map_recording", "mapper_kwargs_from_settings", "record",
-           "spec_from_settings"]
+__all__ = ["RECORD_FORMATS", "footprint_from_settings", "map_recording",
+           "mapper_kwargs_from_settings", "record", "spec_from_settings"]
 
 
 #: What ``record`` writes: the project's ``.npz`` recording, or a ROS 2 bag (MCAP).
@@ -214,6 +214,28 @@ def mapper_kwargs_from_settings(settings: dict, *, source=None) -> dict:
     return kwargs
 
 
+def footprint_from_settings(settings: dict, *, source=None) -> np.ndarray | None:
+    """Return the chassis outline a survey marked free at every pose (None: not recorded).
+
+    Raises
+    ------
+    ValueError
+        A ``footprint`` that is not a list of at least three finite ``[x, y]``
+        pairs; the message names ``source`` (the recording's file).
+    """
+    where = _prefix(source)
+    if not isinstance(settings, dict) or settings.get("footprint") is None:
+        return None
+    fp = settings["footprint"]
+    ok = (isinstance(fp, list) and len(fp) >= 3
+          and all(isinstance(p, list) and len(p) == 2 and all(_is_number(v) for v in p)
+                  for p in fp))
+    if not ok:
+        raise ValueError(f"{where}settings 'footprint' must be a list of at least three "
+                         f"finite [x, y] pairs, got {str(fp)[:80]}")
+    return np.asarray(fp, dtype=np.float64)
+
+
 _MAP_FILES = ("maps.npz", "maps_overview.png", "fig5_bayes_fused.png", "map_info.json",
               "nav2/bayes_fused.pgm", "nav2/bayes_fused.yaml", "nav2/ds_fused.pgm",
               "nav2/ds_fused.yaml")
@@ -275,9 +297,11 @@ def map_recording(path: str, out: str, *, resolution: float | None = None,
     settings = dict(rec.settings or {})
     spec = spec_from_settings(settings, rec, resolution, source=path)
     kwargs = mapper_kwargs_from_settings(settings, source=path)
+    footprint = footprint_from_settings(settings, source=path)
     _check_map_out(out)
     try:
-        mapper = fusion.replay(rec, spec, stereo_from_frames=from_frames, **kwargs)
+        mapper = fusion.replay(rec, spec, stereo_from_frames=from_frames, footprint=footprint,
+                               **kwargs)
         maps = {k: np.asarray(v) for k, v in mapper.maps().items()}
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None

@@ -35,6 +35,7 @@ __all__ = [
     "drive_path",
     "explore_budget",
     "explore_radii",
+    "footprint_outline",
     "get_preset",
     "make_survey_world",
     "map_for_planning",
@@ -363,6 +364,12 @@ def _spread(lm) -> int:
     return len(np.unique(np.floor(pts[:, :2] / 0.25).astype(np.int64), axis=0))
 
 
+def footprint_outline(world) -> np.ndarray:
+    """Return the chassis outline in the base frame: ``(4, 2)``, counter-clockwise."""
+    x0, x1, y0, y1 = world.robot_footprint
+    return np.array([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], dtype=np.float64)
+
+
 def explore_radii(world, guard_margin: float = 0.03) -> tuple[float, float]:
     """Inflations the exploring robot plans with, from its chassis footprint.
 
@@ -503,6 +510,7 @@ def run_survey(
         follower = None
         budget_s = explore_budget(spec, preset)
     speed_limits = (float(world.config.max_linear_speed), float(world.config.max_angular_speed))
+    outline = footprint_outline(world)
     scans, landmarks, frames, poses = [], [], [], []
     sample_frame, sample_lm, sample_spread = None, None, -1
     collided = False
@@ -527,6 +535,8 @@ def run_survey(
                     sample_frame, sample_lm, sample_spread = frame, lm, spread
                 if keep_frames:
                     frames.append(frame)
+            # The robot stands here: the cells its chassis covers are free.
+            mapper.add_footprint(pose, outline)
             if explorer is None:
                 v, omega = follower.command(pose)
             else:
@@ -541,6 +551,7 @@ def run_survey(
         bar.close()
     pose = world.pose()
     poses.append((float(world.time), float(pose[0]), float(pose[1]), float(pose[2])))
+    mapper.add_footprint(pose, outline)
     traj = np.asarray(poses, dtype=np.float64)
     all_settings = {
         "scene": getattr(world, "scene_name", None),
@@ -551,6 +562,7 @@ def run_survey(
         "world_config": {k: _jsonable(v) for k, v in dataclasses.asdict(world.config).items()}
         if dataclasses.is_dataclass(getattr(world, "config", None)) else {},
         "start": list(start),
+        "footprint": outline.tolist(),
     }
     if settings:
         all_settings.update(settings)
@@ -577,27 +589,14 @@ PLAN_MAPS = ("bayes_fused", "ds_m_o", "ds_m_e", "ds_m_oe", "ds_fused")
 
 
 def map_for_planning(name: str, maps: dict[str, np.ndarray]) -> np.ndarray:
-    """Return an occupancy-like map (high = obstacle) for planning on map ``name``.
+    """Return the occupancy-like map (high = obstacle) a planner gets for variant ``name``.
 
-    - ``bayes_*``: P(occupied) as it is.
-    - ``ds_sonar``, ``ds_sift``, ``ds_fused``: the pignistic BetP(o) (the paper's Fig. 9).
-    - ``ds_m_o``: m_o read as P(occupied); cells without evidence (m_o = 0) look
-      free, as the black region the paper plans in (Fig. 6).
-    - ``ds_m_e``: 1 − m_e; cells without evidence count as obstacles (the robot
-      only drives where emptiness is confirmed, Fig. 7).
-    - ``ds_m_oe``: max(m_o, m_oe): a cell is blocked where it is probably occupied
-      or mostly unknown, so the path stays in the low-ignorance region the
-      paper plans in (Fig. 8) without crossing confirmed obstacles.
+    :func:`sonarsift.fusion.planning_map` decides it (the fusion owns what
+    each variant means to a planner); see its table.
     """
-    if name.startswith("bayes_") or name in ("ds_sonar", "ds_sift", "ds_fused"):
-        return np.asarray(maps[name], dtype=np.float32)
-    if name == "ds_m_o":
-        return np.asarray(maps["ds_m_o"], dtype=np.float32)
-    if name == "ds_m_e":
-        return (1.0 - np.asarray(maps["ds_m_e"], dtype=np.float32)).astype(np.float32)
-    if name == "ds_m_oe":
-        return np.maximum(maps["ds_m_o"], maps["ds_m_oe"]).astype(np.float32)
-    raise ValueError(f"no planning map called {name!r}")
+    from .. import fusion
+
+    return fusion.planning_map(name, maps)
 
 
 

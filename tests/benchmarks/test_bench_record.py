@@ -24,7 +24,11 @@ def recorded(tmp_path_factory):
 
 def test_replay_equals_live_mapping(recorded):
     from sonarsift import fusion
-    from sonarsift.experiment.record import mapper_kwargs_from_settings, spec_from_settings
+    from sonarsift.experiment.record import (
+        footprint_from_settings,
+        mapper_kwargs_from_settings,
+        spec_from_settings,
+    )
 
     path, survey = recorded
     rec = fusion.load_recording(path)
@@ -33,13 +37,16 @@ def test_replay_equals_live_mapping(recorded):
     assert len(rec.frames) == survey.n_frames  # --images kept the stereo pairs
     spec = spec_from_settings(rec.settings)
     assert spec == survey.spec
-    replayed = fusion.replay(rec, spec, **mapper_kwargs_from_settings(rec.settings))
+    footprint = footprint_from_settings(rec.settings)
+    assert footprint is not None  # the survey marked its track free: replay must too
+    replayed = fusion.replay(rec, spec, footprint=footprint,
+                             **mapper_kwargs_from_settings(rec.settings))
     live = survey.mapper.maps()
     again = replayed.maps()
     assert set(live) == set(again)
     for key in live:
         np.testing.assert_array_equal(again[key], live[key], err_msg=key)
-    for s in ("sonar", "sift", "fused"):
+    for s in ("sonar", "sift", "fused", "footprint"):
         np.testing.assert_array_equal(replayed.observed(s), survey.mapper.observed(s))
 
 

@@ -5,12 +5,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sonarsift.fusion import bayes_fuse, belief, ds_combine, pignistic, plausibility, threshold
+from sonarsift.fusion.combine import check_t_o
 
 VAC = np.array([0.0, 0.0, 1.0], np.float32)
 
 
 def dempster_ref(a, b):
-    """Independent float64 Dempster's rule on two (m_o, m_e, m_oe) triples (MODEL.md (11)-(12))."""
+    """Independent float64 Dempster's rule on two (m_o, m_e, m_oe) triples (eqs. (11)-(12))."""
     ao, ae, au = (float(v) for v in a)
     bo, be, bu = (float(v) for v in b)
     k = ao * be + ae * bo
@@ -146,12 +147,20 @@ def test_threshold_check_values():
     assert float(threshold(0.6, t)) == pytest.approx(0.75)
 
 
-@pytest.mark.parametrize("t_o", [0.5, 0.2, 1.01, float("nan")])
+@pytest.mark.parametrize("t_o", [0.5, 0.2, 1.01, float("nan"), "high", None])
 def test_threshold_bad_t_o(t_o):
     with pytest.raises(ValueError, match="t_o"):
         threshold(0.5, t_o)
     with pytest.raises(ValueError, match="t_o"):
         bayes_fuse(0.5, 0.5, t_o)
+    with pytest.raises(ValueError, match="t_o"):
+        check_t_o(t_o)
+
+
+def test_check_t_o_accepts_the_open_closed_interval():
+    assert check_t_o(1) == 1.0
+    assert check_t_o(np.float32(0.75)) == 0.75
+    assert isinstance(check_t_o(1), float)
 
 
 def test_bad_probability():

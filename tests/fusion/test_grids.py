@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sonarsift.fusion import BayesGrid, CellEvidence, DSGrid, GridSpec
+from sonarsift.fusion.bayes import certified_bound
 
 SPEC = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(4, 5))
 
@@ -142,3 +143,171 @@ def test_matched_models_one_update(po, frac, which):
     if 1e-3 < p < 1 - 1e-3:
         assert d.pignistic().flat[5] == pytest.approx(b.prob().flat[5], abs=3e-6)
         assert b.prob().flat[5] == pytest.approx(p, abs=3e-6)
+
+
+# --------------------------------------------------------------------------- sequences
+
+
+def test_update_sequence_applies_repeats_in_order():
+    """A repeated cell gets each entry in turn: two Bayes increments, Murphy's DS sequence."""
+    b, d = BayesGrid(SPEC), DSGrid(SPEC)
+    idx, po, pe = [6, 2, 6], [0.4, 0.0, 0.0], [0.0, 0.3, 0.6]
+    assert b.update_sequence(idx, po, pe) == 3
+    assert d.update_sequence(idx, po, pe) == 3
+    assert b.log_odds.flat[6] == pytest.approx(logit(0.7) + logit(0.2), abs=1e-6)
+    assert b.log_odds.flat[2] == pytest.approx(logit(0.35), abs=1e-6)
+    np.testing.assert_allclose(d.masses.reshape(-1, 3)[6], [0.2105, 0.4737, 0.3158], atol=1e-4)
+    assert d.conflict.flat[6] == pytest.approx(0.24, abs=1e-6)
+    np.testing.assert_array_equal(b.observed, d.observed)
+    assert b.observed.sum() == 2
+
+
+@pytest.mark.parametrize(
+    ("args", "msg"),
+    [
+        (([1, 20], [0.1, 0.1], [0.0, 0.0]), "entry 1: index 20 is outside"),
+        (([1, 2], [0.1, np.nan], [0.0, 0.0]), "entry 1 has phi_o=nan"),
+        (([1], [0.7], [0.7]), "entry 0 has"),
+        (([1, 2], [0.1], [0.0, 0.0]), "one length"),
+        (([1.0], [0.1], [0.0]), "integers"),
+    ],
+)
+def test_update_sequence_rejects(args, msg):
+    for g in (BayesGrid(SPEC), DSGrid(SPEC)):
+        with pytest.raises(ValueError, match=msg):
+            g.update_sequence(*args)
+        assert not g.observed.any()
+
+
+def test_state_must_stay_contiguous():
+    b = BayesGrid(SPEC)
+    b.log_odds = np.zeros((5, 4), np.float32).T  # a view: updates would be lost
+    with pytest.raises(ValueError, match="log_odds"):
+        b.update_sequence([1], [0.1], [0.0])
+
+
+# --------------------------------------------------------------------------- certified cells
+
+E = 1e-3
+CAP = 0.97 * E / (0.97 * E + 0.03 * (1 - E))  # Bayes' rule: clamped sensors vs the body
+
+
+def test_certified_bound_by_hand():
+    assert certified_bound(E, 0.97) == pytest.approx(CAP, rel=1e-12)
+    assert certified_bound(0.02, 0.9) < 0.5
+    for bad in ((0.031, 0.97), (0.0, 0.97), (0.01, 0.5)):
+        with pytest.raises(ValueError, match=r"footprint_error|p_max"):
+            certified_bound(*bad)
+    with pytest.raises(ValueError, match="footprint_error"):
+        BayesGrid(SPEC, p_max=0.9, footprint_error=0.2)
+    with pytest.raises(ValueError, match="certified_max"):
+        DSGrid(SPEC, footprint_error=0.01, certified_max=0.6)
+
+
+def test_bayes_certify_shifts_the_clamp():
+    g = BayesGrid(SPEC)
+    assert g.certify_free([3, 3, 4]) == 2
+    assert g.certify_free([3]) == 0  # once per cell
+    assert g.log_odds.flat[3] == pytest.approx(logit(E), abs=1e-5)
+    assert g.prob().flat[3] == pytest.approx(E, rel=1e-4)
+    assert g.observed.sum() == 2
+    np.testing.assert_array_equal(np.flatnonzero(g.certified), [3, 4])
+    for _ in range(100):
+        g.update_cells(ev([3, 4, 5], [1.0, 0.0, 1.0], [0.0, 0.9, 0.0]))
+    assert g.log_odds.flat[3] == pytest.approx(logit(0.97) + logit(E), abs=1e-5)
+    assert g.prob().flat[3] == pytest.approx(CAP, rel=1e-5)
+    assert g.log_odds.flat[4] == pytest.approx(logit(0.12) + logit(E), abs=1e-5)
+    assert g.prob().flat[5] == pytest.approx(0.97, abs=1e-6)  # not certified: usual clamp
+    # Certifying a cell the sensors hold at p_max lands on the bound.
+    g.certify_free([5])
+    assert g.prob().flat[5] == pytest.approx(CAP, rel=1e-5)
+
+
+def test_ds_certify_is_dempster_with_the_matched_mass():
+    g = DSGrid(SPEC)
+    assert g.certified_max == pytest.approx(CAP, rel=1e-12)
+    g.update_cells(ev([6], [0.4], [0.0]))  # G = (0.4, 0, 0.6)
+    assert g.certify_free([6, 7]) == 2
+    f = np.array([0.0, 1 - 2 * E, 2 * E])
+    np.testing.assert_allclose(g.masses.reshape(-1, 3)[7], f, atol=1e-7)
+    assert g.pignistic().flat[7] == pytest.approx(E, rel=1e-4)  # = the Bayes grid's P_s
+    # By hand: K = 0.4(1 − 2ε); (m_o, m_e, m_oe) = (0.4·2ε, 0.6(1 − 2ε), 0.6·2ε)/(1 − K).
+    k = 0.4 * (1 - 2 * E)
+    np.testing.assert_allclose(g.masses.reshape(-1, 3)[6],
+                               np.array([0.8 * E, 0.6 * (1 - 2 * E), 1.2 * E]) / (1 - k),
+                               atol=1e-6)
+    assert g.conflict.flat[6] == pytest.approx(k, abs=1e-6)
+    assert g.certify_free([6]) == 0
+
+
+def test_ds_certified_cell_skips_readings_past_the_bound():
+    g = DSGrid(SPEC)
+    g.certify_free([0])
+    cap = np.float32(g.certified_max)
+    g.update_cells(ev([0], [0.5], [0.0]))  # BetP (0.5·2ε + ε·0.5)/(1 − 0.5(1 − 2ε)) ≈ 3ε: kept
+    m = g.masses[0, 0].astype(np.float64)
+    assert g.pignistic()[0, 0] == pytest.approx(3 * E, rel=1e-2)
+    g.update_cells(ev([0], [0.98], [0.0]))  # would give BetP ≈ 0.16 > cap: dropped
+    np.testing.assert_array_equal(g.masses[0, 0], m.astype(np.float32))
+    k = m[1] * 0.98  # K = m_e^G·Φ_o, still recorded
+    assert g.conflict[0, 0] == pytest.approx(0.5 * (1 - 2 * E) + k, rel=1e-5)
+    for _ in range(1000):
+        g.update_cells(ev([0], [0.5], [0.0]))
+        assert g.pignistic()[0, 0] <= cap
+    before = g.pignistic()[0, 0]
+    g.update_cells(ev([0], [0.0], [0.9]))  # free evidence is never dropped: m_o shrinks ~10x
+    assert g.pignistic()[0, 0] < 0.2 * before
+
+
+def test_ds_certify_of_a_saturated_cell_restarts_from_the_footprint():
+    g = DSGrid(SPEC)
+    g.masses[0, 0] = (1.0, 0.0, 0.0)  # float32-saturated occupied
+    g.certify_free([0])
+    np.testing.assert_allclose(g.masses[0, 0], [0.0, 1 - 2 * E, 2 * E], atol=1e-7)
+    assert g.conflict[0, 0] == pytest.approx(1 - 2 * E, rel=1e-6)
+
+
+def test_certify_rejects_bad_indices():
+    for g in (BayesGrid(SPEC), DSGrid(SPEC)):
+        for bad, msg in (([3, 20], "outside"), ([-1], "outside"), ([0.5], "integers"),
+                         ([[1, 2]], "1-D")):
+            with pytest.raises(ValueError, match=msg):
+                g.certify_free(bad)
+        assert not g.observed.any()
+        assert not g.certified.any()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 19), st.floats(0, 1), st.floats(0, 1)), max_size=60),
+       st.lists(st.integers(0, 19), min_size=1, max_size=8))
+def test_certified_cells_stay_free_in_both(updates, cert):
+    """Any sensor evidence before and after certification: both methods keep it below ½."""
+    b, d = BayesGrid(SPEC), DSGrid(SPEC)
+    half = len(updates) // 2
+    for step, (idx, po, frac) in enumerate(updates):
+        if step == half:
+            b.certify_free(cert)
+            d.certify_free(cert)
+        e = ev([idx], [po], [(1 - po) * frac])
+        b.update_cells(e)
+        d.update_cells(e)
+    b.certify_free(cert)
+    d.certify_free(cert)
+    np.testing.assert_array_equal(b.certified, d.certified)
+    on = b.certified
+    assert b.prob()[on].max() <= CAP + 1e-6
+    assert d.pignistic()[on].max() <= np.float32(CAP)
+    np.testing.assert_allclose(d.masses.sum(-1), 1.0, atol=1e-6)
+
+
+def test_windows_of_grid_maps():
+    b, d = BayesGrid(SPEC), DSGrid(SPEC)
+    rng = np.random.default_rng(0)
+    b.log_odds[...] = rng.normal(size=SPEC.shape)
+    d.masses[...] = rng.dirichlet([1, 1, 1], size=SPEC.shape)
+    w = (slice(1, 4), slice(0, 2))
+    np.testing.assert_array_equal(b.prob(w), b.prob()[w])
+    for f in ("belief", "plausibility", "pignistic"):
+        np.testing.assert_array_equal(getattr(d, f)(w), getattr(d, f)()[w])
+    with pytest.raises(ValueError, match="window"):
+        b.prob((1, 2))

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from sonarsift.fusion import (
     BayesGrid,
     DSGrid,
@@ -15,6 +17,7 @@ from sonarsift.fusion import (
     ds_combine,
     threshold,
 )
+from sonarsift.fusion.mapper import MAP_NAMES, PLANNING_MAPS, planning_map
 
 WALL_X = 3.0
 SPEC = GridSpec(origin=(-1.0, -3.0), resolution=0.05, shape=(120, 120))  # x -1..5, y -3..3
@@ -166,3 +169,141 @@ def test_mapper_bad_input():
     with pytest.raises(ValueError, match="sonar range 0"):
         m.add_scan(bad)
     assert not m.observed("sonar").any()
+
+
+# --------------------------------------------------------------------------- planning maps
+
+TINY = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(1, 4))
+P_SONAR = [0.2, 0.5, 0.8, 0.95]
+P_SIFT = [0.5, 0.3, 0.6, 0.5]
+M_SONAR = [(0.6, 0.1, 0.3), (0.0, 0.0, 1.0), (0.2, 0.5, 0.3), (0.0, 0.9, 0.1)]
+M_SIFT = [(0.0, 0.0, 1.0), (0.5, 0.0, 0.5), (0.1, 0.1, 0.8), (0.3, 0.0, 0.7)]
+
+
+def dempster(a, b):
+    """Float64 Dempster's rule on two (m_o, m_e, m_oe) triples, written out."""
+    k = a[0] * b[1] + a[1] * b[0]
+    o = a[0] * b[0] + a[0] * b[2] + a[2] * b[0]
+    e = a[1] * b[1] + a[1] * b[2] + a[2] * b[1]
+    u = a[2] * b[2]
+    return o / (1 - k), e / (1 - k), u / (1 - k)
+
+
+FUSED = [dempster(a, b) for a, b in zip(M_SONAR, M_SIFT, strict=True)]
+# Eqs. (4)-(5) by hand at T_o = 0.9: threshold(0.8) = 0.7/0.8, threshold(0.6) = 0.5/0.8,
+# threshold(0.95) = 1 (rule 1); below 1/2 a probability is kept.
+_t2 = (0.7 / 0.8) * (0.5 / 0.8)
+EXPECTED = {
+    "bayes_sonar": P_SONAR,
+    "bayes_sift": P_SIFT,
+    "bayes_fused": [0.2, 0.3, _t2 / (_t2 + (0.1 / 0.8) * (0.3 / 0.8)), 1.0],
+    "ds_sonar": [0.75, 0.5, 0.35, 0.05],
+    "ds_sift": [0.5, 0.75, 0.5, 0.65],
+    "ds_fused": [o + u / 2 for o, e, u in FUSED],
+    "ds_m_o": [o for o, e, u in FUSED],
+    "ds_m_e": [1 - e for o, e, u in FUSED],
+    "ds_m_oe": [max(o, u) for o, e, u in FUSED],
+}
+
+
+def hand_made_mapper():
+    m = Mapper(TINY)
+    m.bayes_sonar.log_odds[0] = [math.log(p / (1 - p)) for p in P_SONAR]
+    m.bayes_sift.log_odds[0] = [math.log(p / (1 - p)) for p in P_SIFT]
+    m.ds_sonar.masses[0] = M_SONAR
+    m.ds_sift.masses[0] = M_SIFT
+    return m
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_planning_map_of_each_variant(name):
+    m = hand_made_mapper()
+    got = m.planning_map(name)
+    assert got.dtype == np.float32
+    assert got.shape == TINY.shape
+    np.testing.assert_allclose(got[0], EXPECTED[name], atol=2e-6)
+    # The module-level function on the saved layers gives the same bits.
+    np.testing.assert_array_equal(planning_map(name, m.maps()), got)
+    np.testing.assert_array_equal(m.planning_map(name, (slice(None), slice(1, 3))), got[:, 1:3])
+
+
+def test_planning_map_errors():
+    m = hand_made_mapper()
+    with pytest.raises(ValueError, match="no planning map"):
+        planning_map("ds_conflict", m.maps())
+    with pytest.raises(ValueError, match="no planning map"):
+        m.planning_map("ds_m_x")
+    layers = {k: v for k, v in m.maps().items() if k != "ds_m_oe"}
+    with pytest.raises(ValueError, match="ds_m_oe"):
+        planning_map("ds_m_oe", layers)
+    assert set(PLANNING_MAPS) == set(EXPECTED)
+
+
+# --------------------------------------------------------------------------- windows
+
+
+@pytest.fixture(scope="module")
+def rich_mapper():
+    """Sonar sweep, SIFT landmarks and a driven track: every layer non-trivial."""
+    m = Mapper(SPEC, sonar_model=MODEL)
+    for s in sweep():
+        m.add_scan(s)
+    ys = np.linspace(-1.5, 1.5, 13)
+    pts = np.column_stack([np.full(13, WALL_X), ys, np.full(13, 0.5)])
+    cov = np.tile(np.diag([0.05, 0.05, 0.05]) ** 2, (13, 1, 1))
+    m.add_landmarks(Landmarks(pts, cov, camera=(0.0, 0.0, 0.5)))
+    track = np.column_stack([np.zeros(16), np.linspace(-1.5, 1.5, 16), np.full(16, 1.5)])
+    m.add_track(track, [(-0.2, -0.2), (0.2, -0.2), (0.2, 0.2), (-0.2, 0.2)])
+    return m
+
+
+def bound(n):
+    return st.one_of(st.none(), st.integers(0, n))
+
+
+@settings(max_examples=60, deadline=None)
+@given(r0=bound(120), r1=bound(120), c0=bound(120), c1=bound(120))
+def test_windows_equal_the_whole_map_sliced(rich_mapper, r0, r1, c0, c1):
+    m = rich_mapper
+    full = m.maps()
+    w = (slice(r0, r1), slice(c0, c1))
+    win = m.maps(window=w)
+    assert set(win) == set(MAP_NAMES)
+    for k in MAP_NAMES:
+        np.testing.assert_array_equal(win[k], full[k][w], err_msg=k)
+        np.testing.assert_array_equal(m.layer(k, w), full[k][w], err_msg=k)
+    np.testing.assert_array_equal(m.fused_window("bayes", *w), full["bayes_fused"][w])
+    np.testing.assert_array_equal(m.fused_window("ds", *w), full["ds_fused"][w])
+    for name in PLANNING_MAPS:
+        np.testing.assert_array_equal(m.planning_map(name, w), planning_map(name, full)[w])
+
+
+def test_window_reads_only_its_cells():
+    """Garbage outside the window (NaN log-odds, invalid masses) does not reach it."""
+    m = Mapper(SPEC, sonar_model=MODEL)
+    for s in sweep()[:4]:
+        m.add_scan(s)
+    w = (slice(50, 70), slice(0, 30))  # touches the left border
+    want = {k: m.maps()[k][w] for k in ("bayes_fused", "ds_fused")}
+    keep = np.zeros(SPEC.shape, bool)
+    keep[w] = True
+    for g in (m.bayes_sonar, m.bayes_sift):
+        g.log_odds[~keep] = np.nan
+    for g in (m.ds_sonar, m.ds_sift):
+        g.masses[~keep] = (2.0, 0.0, 0.0)
+    np.testing.assert_array_equal(m.fused_window("bayes", *w), want["bayes_fused"])
+    np.testing.assert_array_equal(m.fused_window("ds", *w), want["ds_fused"])
+    with pytest.raises(ValueError, match="probabilities"):  # the whole map does read them
+        m.maps()
+
+
+def test_window_and_layer_errors():
+    m = Mapper(SPEC)
+    with pytest.raises(ValueError, match="method"):
+        m.fused_window("dempster", slice(0, 2), slice(0, 2))
+    with pytest.raises(ValueError, match="window"):
+        m.maps(window=(slice(0, 2), 3))
+    with pytest.raises(ValueError, match="window"):
+        m.layer("bayes_fused", window=slice(0, 2))
+    with pytest.raises(ValueError, match="no map"):
+        m.layer("bayes_lidar")

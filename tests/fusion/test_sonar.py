@@ -1,4 +1,4 @@
-"""Sonar inverse model (MODEL.md eqs. (1)-(3) corrected): geometry, check values, edge cases."""
+"""Sonar inverse model (eqs. (1)-(3), corrected): geometry, check values, edge cases."""
 
 import math
 import os

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from planner_helpers import ideal_sense, unicycle
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import (
     ExploreConfig,
@@ -52,22 +53,6 @@ def _rooms(rng: np.random.Generator) -> np.ndarray:
     return occ
 
 
-def _sense(truth, spec, pose, grid, seen):
-    x, y = pose[0], pose[1]
-    for a in np.linspace(-math.pi, math.pi, 72, endpoint=False):
-        t = np.arange(0.0, SENSE, RES / 3)
-        r, c = spec.world_to_cell(x + t * math.cos(a), y + t * math.sin(a), check=False)
-        ok = spec.in_bounds(r, c)
-        r, c = r[ok], c[ok]
-        hit = np.nonzero(truth[r, c])[0]
-        end = hit[0] if hit.size else len(r)
-        grid[r[:end], c[:end]] = 0.05
-        seen[r[:end], c[:end]] = True
-        if hit.size:
-            grid[r[end], c[end]] = 0.95
-            seen[r[end], c[end]] = True
-
-
 def _explore(truth, spec, start, steps=2500):
     grid = np.full(spec.shape, 0.5, np.float32)
     seen = np.zeros(spec.shape, bool)
@@ -76,15 +61,12 @@ def _explore(truth, spec, start, steps=2500):
     clr = clearance_grid(truth, spec)
     worst = math.inf
     for _ in range(steps):
-        _sense(truth, spec, pose, grid, seen)
+        ideal_sense(truth, spec, pose, grid, seen, reach=SENSE)
         v, w = ex.command(pose, grid, ~seen, speed_limits=LIMITS)
         if ex.done:
             break
-        for _ in range(4):  # integrate in sub-steps
-            pose[0] += v * math.cos(pose[2]) * DT / 4
-            pose[1] += v * math.sin(pose[2]) * DT / 4
-            pose[2] += w * DT / 4
-            r, c = spec.world_to_cell(pose[0], pose[1])
+        for p in unicycle(pose, v, w, DT):
+            r, c = spec.world_to_cell(p[0], p[1])
             worst = min(worst, clr[r, c])
     return ex, seen, worst
 

@@ -1,0 +1,113 @@
+"""planner.GoalNavigator on synthetic worlds with an ideal range sensor (no MuJoCo).
+
+The navigator sees only the map the sensor builds (unknown cells ½); the ground
+truth scores: the goal must be reached on every task, the robot's centre never
+within its half-width of an occupied cell. The worlds are built so that the
+straight line, and the map the robot starts with, mislead it: the goal lies
+behind a wall reached through a door far away, or past a dead-end pocket that
+points at the goal.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from planner_helpers import ideal_sense, unicycle
+from sonarsift.fusion import GridSpec
+from sonarsift.planner import (
+    FieldConfig,
+    GoalNavigator,
+    NavigatorConfig,
+    PlannerConfig,
+    clearance_grid,
+)
+
+RES = 0.1
+BOX = (-0.2, 0.15, -0.15, 0.15)
+HALF_WIDTH = 0.15
+DT = 0.2
+LIMITS = (0.5, 1.5)
+
+
+def _walls(h, w):
+    occ = np.zeros((h, w), bool)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    return occ
+
+
+def _door_far_away(rng):
+    """A wall across the floor with one 1 m door near one end; the goal is behind it."""
+    occ = _walls(60, 80)
+    occ[:, 40] = True
+    top = bool(rng.integers(2))
+    d0 = 45 if top else 5
+    occ[d0:d0 + 10, 40] = False
+    start = (1.0, 3.0, 0.0)
+    goal = (6.5, float(rng.uniform(1.5, 4.5)))
+    return occ, start, goal
+
+
+def _dead_end(rng):
+    """A pocket whose open side faces the start points at the goal; the way is round it."""
+    occ = _walls(60, 90)
+    y0 = int(rng.integers(20, 26))
+    occ[y0:y0 + 16, 50] = True          # the pocket's back wall, between robot and goal
+    occ[y0, 35:51] = True               # its two sides, open towards the start
+    occ[y0 + 15, 35:51] = True
+    start = (1.0, (y0 + 8) * RES, 0.0)
+    goal = (7.5, (y0 + 8) * RES)
+    return occ, start, goal
+
+
+def _drive(truth, start, goal, steps=1500):
+    spec = GridSpec((0.0, 0.0), RES, truth.shape)
+    cfg = NavigatorConfig(planner=PlannerConfig(field=FieldConfig(robot_radius=0.25)))
+    nav = GoalNavigator(spec, cfg, footprint=BOX)
+    grid = np.full(spec.shape, 0.5, np.float32)
+    seen = np.zeros(spec.shape, bool)
+    clr = clearance_grid(truth, spec)
+    pose = np.array(start, float)
+    worst = math.inf
+    for k in range(steps):
+        ideal_sense(truth, spec, pose, grid, seen)
+        if math.hypot(pose[0] - goal[0], pose[1] - goal[1]) < 0.3:
+            return True, k, worst, nav
+        v, w = nav.command(pose, grid, goal, speed_limits=LIMITS, unknown=~seen)
+        for p in unicycle(pose, v, w, DT):
+            r, c = spec.world_to_cell(p[0], p[1])
+            worst = min(worst, clr[r, c])
+    return False, steps, worst, nav
+
+
+@pytest.mark.parametrize("world", [_door_far_away, _dead_end])
+def test_reaches_goals_the_first_map_cuts_off(world):
+    reached = 0
+    for seed in range(4):
+        truth, start, goal = world(np.random.default_rng(seed))
+        ok, _, worst, nav = _drive(truth, start, goal)
+        reached += ok
+        assert worst >= HALF_WIDTH - RES / 2, (seed, worst)
+    assert reached == 4, nav.stats
+
+
+def test_goal_moves_reset_the_plan():
+    truth, start, goal = _door_far_away(np.random.default_rng(0))
+    spec = GridSpec((0.0, 0.0), RES, truth.shape)
+    nav = GoalNavigator(spec)
+    grid = np.where(truth, 0.95, 0.05).astype(np.float32)
+    nav.command(start, grid, goal, speed_limits=LIMITS)
+    first = nav.path.copy()
+    nav.command(start, grid, (2.0, 1.0), speed_limits=LIMITS)
+    assert np.hypot(*(nav.path[-1] - (2.0, 1.0))) <= PlannerConfig().tolerance
+    assert not np.allclose(first[-1], nav.path[-1])
+
+
+@pytest.mark.parametrize("bad", [dict(tight_factor=0.0), dict(replan_every=0),
+                                 dict(fallbacks=("nope",)), dict(fallbacks="frontier"),
+                                 dict(lookahead=-1.0), dict(planner="x")])
+def test_config_is_checked(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        NavigatorConfig(**bad)

@@ -1,6 +1,6 @@
 """Speed of the fusion core: one sonar ring scan into a Bayes and a DS grid, and ds_combine.
 
-Run ``python benchmarks/bench_fusion.py`` (``--quick`` for fewer repeats).
+Run ``python -m sonarsift.benchmarks.bench_fusion`` (``--quick`` for fewer repeats).
 Every kernel is called once before timing, so numba's first-call compile (or
 its cache load) is outside the timed part. Medians of repeats.
 

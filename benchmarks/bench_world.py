@@ -1,6 +1,6 @@
 """Speed of the simulated world: real-time factor with the sonar at 10 Hz, ms per stereo pair.
 
-Run ``python benchmarks/bench_world.py`` (``--quick`` for a short run). Targets:
+Run ``python -m sonarsift.benchmarks.bench_world`` (``--quick`` for a short run). Targets:
 real-time factor >= 200 driving with the sonar ring read at 10 Hz
 and no rendering (reference: raw ``mj_step`` rate of the same model, as a real-time
 factor); <= 16 ms per 320x240 stereo pair with EGL on CPU (reference: one camera

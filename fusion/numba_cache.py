@@ -22,9 +22,9 @@ _cache_warned = False
 def cached_njit(fn=None, **kwargs):
     """``numba.njit(cache=True)`` that survives an install where no cache can be written.
 
-    numba stores its cache in ``__pycache__`` next to the source, else in the
-    directory ``NUMBA_CACHE_DIR`` names, else in the user cache directory
-    (``~/.cache/numba``), using the first that is writable; when none is, it
+    numba stores its cache in the directory ``NUMBA_CACHE_DIR`` names when it
+    is set, else in ``__pycache__`` next to the source, else in the user cache
+    directory (``~/.cache/numba``), using the first that is writable; when none is, it
     raises ``RuntimeError`` at decoration time. Then this decorator compiles
     without a cache instead (the code still works; each new process pays the
     compile on first call) and warns once per process, not once per kernel.

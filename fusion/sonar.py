@@ -59,10 +59,12 @@ class SonarModel:
         keeps Dempster's rule away from total conflict.
     r_ref : float
         Reference range of κ(r) = min(1, r_ref / r), metres (> 0).
-    no_echo : {"free", "skip"}
-        What a no-echo reading does: "free" is a free-space-only update out to
-        R_max scaled by ``no_echo_weight`` (nav2's ``clear_on_max_reading``);
-        "skip" ignores the reading.
+    no_echo : {"skip", "free"}, default "skip"
+        What a no-echo reading does: "skip" ignores it, as nav2's range layer
+        does by default (``clear_on_max_reading: false``): a lost echo (a
+        specular wall, a surface beyond range) says nothing reliable, and
+        clearing its whole cone erases the walls it missed. "free" is a
+        free-space-only update out to R_max scaled by ``no_echo_weight``.
     no_echo_weight : float
         Scale of the free evidence of a no-echo reading, in (0, 1].
     """
@@ -73,7 +75,7 @@ class SonarModel:
     max_range: float = 5.0
     m_max: float = 0.98
     r_ref: float = 1.0
-    no_echo: str = "free"
+    no_echo: str = "skip"
     no_echo_weight: float = 0.5
 
     def __post_init__(self) -> None:

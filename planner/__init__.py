@@ -26,7 +26,7 @@ from .guard import (
     footprint_distances,
     occupied_points_near,
 )
-from .metrics import clearance, path_metrics
+from .metrics import clearance, densify, path_metrics
 from .navigate import FALLBACKS, GoalNavigator, NavigatorConfig
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "clearance",
     "clearance_grid",
     "coverage_waypoints",
+    "densify",
     "echo_arc_points",
     "footprint_distances",
     "free_for_robot",

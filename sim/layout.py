@@ -1,26 +1,31 @@
-"""Office layouts: the built-in office's description and a seeded generator of random offices.
+"""Scene layouts: the data type, its MJCF writer and checks, the built-in office, random offices.
 
 A layout is plain Python data (:class:`Layout`): upright boxes and cylinders, the rooms, the
-doors, a survey route, a start pose and a goal. :func:`layout_to_mjcf` writes it as a static
-MJCF scene (the static-scene contract of CONTRACTS.md: named box/cylinder geoms rotated about
-z only, a floor plane named ``"floor"``, a light, ``<custom>`` numerics ``survey_route``,
-``start`` and ``goal``; no robot). :func:`generate_layout` draws a connected office from a
-seed and :func:`random_office` returns its MJCF text, which ``sim.make_world(scene="random")``
-attaches the robot to.
+doors, a survey route (possibly empty), a start pose and a goal. :func:`layout_to_mjcf` writes
+it as a static MJCF scene of the kind ``sim.make_world`` accepts (docs/world.md, "Bring your
+own scene"): named box/cylinder geoms rotated about z only, a floor plane named ``"floor"``, a
+light, ``<custom>`` numerics ``start``, ``goal`` and (when the layout has one)
+``survey_route``; no robot.
+:func:`generate_layout` draws a connected office from a seed and :func:`random_office` returns
+its MJCF text, which ``sim.make_world(scene="random")`` attaches the robot to; the other
+scene families (corridor, clutter, maze, rooms) are drawn in ``sim.families`` from the
+building blocks here.
 
 Frames and units: metres, x/y on the floor, z up, yaw in radians CCW about +z. A layout of
 size ``(W, H)`` spans ``x in [0, W]``, ``y in [0, H]``: the floor's lower-left corner is at the
 origin and the outer walls' outer faces lie on the border.
 
-Connectivity by construction: doors are at least :data:`MIN_DOOR` wide (robot 0.45 m), every
-room has a door onto the corridor, which runs the whole length of the building, furniture
-stands only against room walls, outside the clearance zones in front of doors and around the
-room centre, and any gap it leaves to another piece or to a wall is either closed (flush) or
-at least :data:`MIN_GAP` wide. :func:`generate_layout` then checks the result on a raster
-(robot-passable free space in one piece, route clear) and drops furniture until it holds.
+Margins come from the robot (:data:`ROBOT`, ``sim.robot_geometry()``) and the sensors
+(``sim.WorldConfig`` defaults), never from a scene. Connectivity by construction: doors are at
+least :data:`MIN_DOOR` wide, every room has a door onto the corridor, which runs the whole
+length of the building, furniture stands only against room walls, outside the clearance zones
+in front of doors and around the room centre, and any gap it leaves to another piece or to a
+wall is either closed (flush) or at least :data:`MIN_GAP` wide. :func:`generate_layout` then
+checks the result with :func:`check_layout` on the exact-overlap raster that
+``World.ground_truth`` uses (``sim.raster``) and drops furniture until it holds.
 
-This module imports no MuJoCo (``sim`` is the only package that does, and this file does not
-need it): only numpy and scipy.
+Building a layout compiles no scene: the robot's geometry comes from compiling
+``assets/pioneer.xml`` alone, once.
 """
 
 from __future__ import annotations
@@ -34,44 +39,80 @@ from xml.sax.saxutils import escape
 import numpy as np
 from scipy import ndimage
 
+from ..fusion.types import GridSpec
+from . import raster
 from ._assets import assets_dir
+from .config import WorldConfig
+from .robot import robot_geometry
 
 __all__ = [
+    "CHECK_RESOLUTION",
     "MIN_DOOR",
     "MIN_GAP",
-    "ROBOT_RADIUS",
+    "OFFICE_HEADER",
+    "PANEL_MAX",
+    "PERIODIC_MATERIALS",
+    "ROBOT",
+    "ROUTE_CLEARANCE",
     "TEXTURE_DIR",
+    "TRUTH_BAND",
+    "WALL_MATERIALS",
+    "WALL_T",
     "Box",
     "Cylinder",
     "Door",
     "Layout",
     "Room",
+    "check_layout",
+    "desk_parts",
+    "drop_last_piece",
+    "furnish_room",
     "generate_layout",
+    "layout_solids",
     "layout_to_mjcf",
     "office_layout",
+    "partition_widths",
+    "place_parts",
     "random_office",
     "rasterize",
+    "rects_overlap",
+    "solid_block",
+    "transpose_layout",
+    "wall_boxes",
 ]
 
 TEXTURE_DIR = assets_dir() / "textures"
 """The PNG textures written by ``assets/make_textures.py`` (checkout or installed wheel)."""
 
-ROBOT_RADIUS = 0.25
-"""Radius of the Pioneer-like robot's footprint (m) that clearances are measured against."""
-MIN_DOOR = 0.9
-"""Narrowest door (m): twice the robot's 0.45 m width, so it passes with room to spare."""
-MIN_GAP = 0.75
+ROBOT = robot_geometry()
+"""The built-in robot's footprint and radii (``sim.RobotGeometry``): every margin below."""
+_SENSORS = WorldConfig()
+TRUTH_BAND = (_SENSORS.sonar_height - _SENSORS.truth_band,
+              _SENSORS.sonar_height + _SENSORS.truth_band)
+"""Height band (m) of the default ground truth, ``sonar_height ± truth_band``: what the checks
+rasterize, so they see the scene as ``World.ground_truth`` does."""
+CHECK_RESOLUTION = 0.05
+"""Cell size (m) of the raster the layouts are checked on (``World.ground_truth``'s default)."""
+MIN_DOOR = round(2 * ROBOT.length, 3)
+"""Narrowest office door (m): twice the robot's length. That is wider than the footprint's
+diagonal, so the robot drives through at whatever heading it arrives with, and than its
+turning diameter, so it can turn in the doorway, with room left for a planner's inflation."""
+MIN_GAP = math.ceil(ROBOT.passage_width(CHECK_RESOLUTION) / CHECK_RESOLUTION - 1e-9) \
+    * CHECK_RESOLUTION
 """Smallest gap (m) a piece of furniture may leave open to a wall or another piece.
 
 Anything narrower is closed instead (flush), so the layout never has slots the robot could
-half-enter: 0.75 m is the 0.5 m robot diameter plus a 0.25 m margin for rasterization."""
+half-enter: the robot's passage width on the check raster (``RobotGeometry.passage_width``,
+its turning diameter plus a cell each side), rounded up to whole cells."""
 WALL_T = 0.1
 """Wall thickness (m)."""
 PANEL_MAX = 1.5
 """Longest wall panel (m). Cube textures stretch the whole image over each box face
 (``texuniform="false"``), so long walls are split into panels to keep texels ~1 cm."""
-ROUTE_CLEARANCE = 0.4
-"""Distance (m) every survey-route waypoint, the start and the goal keep from obstacles."""
+ROUTE_CLEARANCE = ROBOT.turn_clearance(_SENSORS.sonar_min_range)
+"""Distance (m) every survey-route waypoint, the start and the goal keep from obstacles: the
+robot can turn in place there with every sonar outside its blind zone
+(``RobotGeometry.turn_clearance``)."""
 
 WALL_MATERIALS = ("plaster_a", "brick", "plaster_b", "poster_a", "plaster_a", "poster_d",
                   "plaster_b", "poster_c")
@@ -139,16 +180,20 @@ class Door(NamedTuple):
 
 @dataclass(frozen=True)
 class Layout:
-    """A static office scene as plain data (see the module docstring for frames).
+    """A static scene as plain data (see the module docstring for frames).
 
     Attributes
     ----------
     size : (W, H) floor size in metres; the floor spans ``[0, W] x [0, H]``.
     boxes, cylinders : the static geometry (walls and furniture).
-    rooms, doors : the room interiors (the corridor included, named ``"corridor"``) and doors.
-    route : survey waypoints (N, 2) visiting every room through its door.
-    start : (x, y, θ) start pose of the paper-style experiment; goal : (x, y).
+    rooms, doors : the room interiors (an office's corridor included, named ``"corridor"``)
+        and doors; may be empty (a maze, an open hall).
+    route : survey waypoints (N, 2) visiting every room through its door; empty for scenes
+        the robot explores by itself (no ``survey_route`` in their MJCF).
+    start : (x, y, θ) start pose; goal : (x, y). Both on the floor.
     name : the MJCF model name.
+    wall_height : height of the walls, metres.
+    seed : the generator's seed, None for a hand-made layout.
     """
 
     size: tuple[float, float]
@@ -170,15 +215,18 @@ class Layout:
         names = [b.name for b in self.boxes] + [c.name for c in self.cylinders]
         if len(set(names)) != len(names) or "floor" in names:
             raise ValueError("Layout geom names must be unique and not 'floor'")
-        if len(self.route) < 1:
-            raise ValueError("Layout route needs at least one waypoint")
+        for what, (x, y) in (("start", self.start[:2]), ("goal", self.goal)):
+            if not (0.0 < x < w and 0.0 < y < h):
+                raise ValueError(f"Layout {what} ({x}, {y}) is off the floor [0, {w}] x [0, {h}]")
+        if len(self.start) != 3:
+            raise ValueError(f"Layout start must be (x, y, theta), got {self.start}")
 
 
 # --------------------------------------------------------------------------- geometry helpers
 
 
-def _wall(name: str, x0: float, y0: float, x1: float, y1: float, height: float,
-          gaps: list[tuple[float, float]] | tuple = (), mat_offset: int = 0) -> list[Box]:
+def wall_boxes(name: str, x0: float, y0: float, x1: float, y1: float, height: float,
+               gaps: list[tuple[float, float]] | tuple = (), mat_offset: int = 0) -> list[Box]:
     """Axis-aligned wall from (x0, y0) to (x1, y1) along its centreline, with door gaps.
 
     ``gaps`` are (lo, hi) intervals along the wall's axis that stay open. The solid pieces
@@ -210,7 +258,7 @@ def _wall(name: str, x0: float, y0: float, x1: float, y1: float, height: float,
     return boxes
 
 
-def _rot_parts(parts: list[tuple[str, float, float, float, float, float, float, str]],
+def place_parts(parts: list[tuple[str, float, float, float, float, float, float, str]],
                cx: float, cy: float, facing: int, prefix: str) -> list[Box]:
     """Place furniture parts given in a local frame (x along the piece, +y towards its back).
 
@@ -228,8 +276,8 @@ def _rot_parts(parts: list[tuple[str, float, float, float, float, float, float, 
     return out
 
 
-def _desk(prefix: str, cx: float, cy: float, length: float, depth: float, facing: int,
-          mat: str = "wood_a") -> list[Box]:
+def desk_parts(prefix: str, cx: float, cy: float, length: float, depth: float, facing: int,
+               mat: str = "wood_a") -> list[Box]:
     """Build a desk: top slab, drawer pedestal at one end, side panel, modesty panel.
 
     The pedestal, side panel and modesty panel reach the floor, so they cut the sonar band
@@ -244,13 +292,13 @@ def _desk(prefix: str, cx: float, cy: float, length: float, depth: float, facing
         ("side", -L + 0.015, 0.0, 0.015, D - 0.01, 0.0, 0.71, mat),
         ("modesty", -ped, D - 0.03, L - ped - 0.03, 0.01, 0.05, 0.66, mat),
     ]
-    return _rot_parts(parts, cx, cy, facing, prefix)
+    return place_parts(parts, cx, cy, facing, prefix)
 
 
-def _solid(prefix: str, cx: float, cy: float, length: float, depth: float, height: float,
-           facing: int, mat: str) -> list[Box]:
+def solid_block(prefix: str, cx: float, cy: float, length: float, depth: float,
+                height: float, facing: int, mat: str) -> list[Box]:
     """Build a solid block (cabinet, bookshelf, lab bench) with its back towards ``facing``."""
-    return _rot_parts([("body", 0.0, 0.0, length / 2, depth / 2, 0.0, height, mat)],
+    return place_parts([("body", 0.0, 0.0, length / 2, depth / 2, 0.0, height, mat)],
                       cx, cy, facing, prefix)
 
 
@@ -272,42 +320,42 @@ def office_layout() -> Layout:
     yc_s, yc_n = 3.2, 4.8  # corridor wall centrelines
     boxes: list[Box] = []
     # Outer walls: outer faces on the border.
-    boxes += _wall("wall_south", 0.0, t / 2, W_, t / 2, H, mat_offset=0)
-    boxes += _wall("wall_north", 0.0, H_ - t / 2, W_, H_ - t / 2, H, mat_offset=3)
-    boxes += _wall("wall_west", t / 2, t, t / 2, H_ - t, H, mat_offset=5)
-    boxes += _wall("wall_east", W_ - t / 2, t, W_ - t / 2, H_ - t, H, mat_offset=2)
+    boxes += wall_boxes("wall_south", 0.0, t / 2, W_, t / 2, H, mat_offset=0)
+    boxes += wall_boxes("wall_north", 0.0, H_ - t / 2, W_, H_ - t / 2, H, mat_offset=3)
+    boxes += wall_boxes("wall_west", t / 2, t, t / 2, H_ - t, H, mat_offset=5)
+    boxes += wall_boxes("wall_east", W_ - t / 2, t, W_ - t / 2, H_ - t, H, mat_offset=2)
     # Corridor walls with the doors (x intervals).
     doors_s = {"lab_a": (2.2, 3.2), "office_b": (4.5, 5.5), "office_c": (7.2, 8.2)}
     doors_n = {"lab_d": (1.3, 2.3), "office_e": (7.6, 8.6)}
-    boxes += _wall("wall_corridor_s", t, yc_s, W_ - t, yc_s, H, list(doors_s.values()), 1)
-    boxes += _wall("wall_corridor_n", t, yc_n, W_ - t, yc_n, H, list(doors_n.values()), 4)
+    boxes += wall_boxes("wall_corridor_s", t, yc_s, W_ - t, yc_s, H, list(doors_s.values()), 1)
+    boxes += wall_boxes("wall_corridor_n", t, yc_n, W_ - t, yc_n, H, list(doors_n.values()), 4)
     # Partitions (the A-B one with a connecting door at y 0.9-1.9).
-    boxes += _wall("wall_ab", 3.5, t, 3.5, yc_s - t / 2, H, [(0.9, 1.9)], 6)
-    boxes += _wall("wall_bc", 6.5, t, 6.5, yc_s - t / 2, H, mat_offset=1)
-    boxes += _wall("wall_de", 5.5, yc_n + t / 2, 5.5, H_ - t, H, mat_offset=7)
+    boxes += wall_boxes("wall_ab", 3.5, t, 3.5, yc_s - t / 2, H, [(0.9, 1.9)], 6)
+    boxes += wall_boxes("wall_bc", 6.5, t, 6.5, yc_s - t / 2, H, mat_offset=1)
+    boxes += wall_boxes("wall_de", 5.5, yc_n + t / 2, 5.5, H_ - t, H, mat_offset=7)
 
     # Furniture: against walls, clear of doors and room centres.
     # Lab A (x 0.1-3.45, y 0.1-3.15): two desks on the south wall, a shelf on the west wall.
-    boxes += _desk("desk_a1", 0.9, 0.1 + 0.35, 1.4, 0.7, 2)
-    boxes += _solid("shelf_a1", 0.1 + 0.175, 2.3, 1.2, 0.35, 1.9, 1, "poster_b")
-    boxes += _solid("cabinet_a1", 1.2, 3.15 - 0.225, 0.9, 0.45, 1.1, 0, "wood_b")
+    boxes += desk_parts("desk_a1", 0.9, 0.1 + 0.35, 1.4, 0.7, 2)
+    boxes += solid_block("shelf_a1", 0.1 + 0.175, 2.3, 1.2, 0.35, 1.9, 1, "poster_b")
+    boxes += solid_block("cabinet_a1", 1.2, 3.15 - 0.225, 0.9, 0.45, 1.1, 0, "wood_b")
     # Office B (x 3.55-6.45): a desk on the south wall, a cabinet on the east wall.
-    boxes += _desk("desk_b1", 5.3, 0.1 + 0.35, 1.4, 0.7, 2)
-    boxes += _solid("cabinet_b1", 6.45 - 0.225, 2.2, 0.8, 0.45, 1.2, 3, "wood_a")
+    boxes += desk_parts("desk_b1", 5.3, 0.1 + 0.35, 1.4, 0.7, 2)
+    boxes += solid_block("cabinet_b1", 6.45 - 0.225, 2.2, 0.8, 0.45, 1.2, 3, "wood_a")
     # Office C (x 6.55-9.9): desk on the east wall, bookshelf on the south wall,
     # a cabinet turned 30° in the north-east corner area (the one non-axis-aligned piece).
-    boxes += _desk("desk_c1", 9.9 - 0.35, 1.6, 1.5, 0.7, 3)
-    boxes += _solid("shelf_c1", 7.4, 0.1 + 0.175, 1.4, 0.35, 1.9, 2, "poster_c")
+    boxes += desk_parts("desk_c1", 9.9 - 0.35, 1.6, 1.5, 0.7, 3)
+    boxes += solid_block("shelf_c1", 7.4, 0.1 + 0.175, 1.4, 0.35, 1.9, 2, "poster_c")
     boxes.append(Box("cabinet_c2_body", 9.25, 2.6, 0.4, 0.225, 1.0, math.radians(30), "wood_b"))
     # Lab D (x 0.1-5.45, y 4.85-7.9): a lab bench along the north wall, two desks
     # back to back against the partition, a bookshelf on the west wall, a round pillar.
-    boxes += _solid("bench_d1", 2.0, 7.9 - 0.35, 2.0, 0.7, 0.9, 0, "plaster_b")
-    boxes += _desk("desk_d1", 5.45 - 0.35, 7.9 - 0.7, 1.4, 0.7, 3)
-    boxes += _solid("shelf_d1", 0.1 + 0.175, 6.1, 1.0, 0.35, 1.8, 1, "poster_a")
-    boxes += _solid("cabinet_d1", 4.0, 4.85 + 0.225, 0.9, 0.45, 1.2, 2, "wood_a")
+    boxes += solid_block("bench_d1", 2.0, 7.9 - 0.35, 2.0, 0.7, 0.9, 0, "plaster_b")
+    boxes += desk_parts("desk_d1", 5.45 - 0.35, 7.9 - 0.7, 1.4, 0.7, 3)
+    boxes += solid_block("shelf_d1", 0.1 + 0.175, 6.1, 1.0, 0.35, 1.8, 1, "poster_a")
+    boxes += solid_block("cabinet_d1", 4.0, 4.85 + 0.225, 0.9, 0.45, 1.2, 2, "wood_a")
     # Office E (x 5.55-9.9): desk on the north wall, cabinet on the east wall, square pillar.
-    boxes += _desk("desk_e1", 7.0, 7.9 - 0.35, 1.6, 0.7, 0)
-    boxes += _solid("shelf_e1", 9.9 - 0.175, 5.8, 1.2, 0.35, 1.9, 3, "poster_d")
+    boxes += desk_parts("desk_e1", 7.0, 7.9 - 0.35, 1.6, 0.7, 0)
+    boxes += solid_block("shelf_e1", 9.9 - 0.175, 5.8, 1.2, 0.35, 1.9, 3, "poster_d")
     boxes.append(Box("pillar_e1", 8.3, 6.3, 0.15, 0.15, H, 0.0, "plaster_a"))
     cylinders = (Cylinder("pillar_d1", 3.3, 6.4, 0.18, H, "poster_b"),)
 
@@ -350,9 +398,33 @@ def office_layout() -> Layout:
 _ASSET_TEXTURES = ("poster_a", "poster_b", "poster_c", "poster_d", "plaster_a", "plaster_b",
                    "brick", "wood_a", "wood_b")
 
+PERIODIC_MATERIALS = ("checker", "stripes")
+"""Box materials with a periodic pattern (MuJoCo's builtin checker, no image file): small
+black-and-white checks, or vertical stripes. One period of either is the stereo baseline, so
+the right camera sees the pattern exactly as the left one does, shifted by one period: a
+feature matches equally well at its true disparity and one period off, at every depth. Each
+box gets its own repeat count (``layout_to_mjcf``), so the period holds on any panel size."""
 
-def _asset_block(indent: str = "  ") -> str:
-    """Return the <asset> block shared by office.xml and every random office."""
+#: One period of the periodic patterns, metres: the default stereo baseline (see above).
+_PERIOD = WorldConfig().stereo_baseline
+
+
+def _periodic_material(box: Box) -> tuple[str, str]:
+    """Name and texrepeat of the material that gives ``box`` its periodic pattern."""
+    nx = max(1, round(2 * max(box.hx, box.hy) / _PERIOD))
+    if box.material == "stripes":
+        # The builtin checker's first row only: alternating columns, no seam.
+        return f"stripes_{nx}", f"{nx} 0.5"
+    nz = max(1, round(box.height / _PERIOD))
+    return f"checker_{nx}x{nz}", f"{nx} {nz}"
+
+
+def _asset_block(indent: str = "  ", periodic: dict[str, str] | None = None) -> str:
+    """Return the <asset> block of office.xml and every generated scene.
+
+    ``periodic`` maps material names to texrepeat strings of the periodic materials the
+    scene uses (none in the office and the random offices).
+    """
     i1, i2 = indent, indent * 2
     lines = [f"{i1}<asset>"]
     lines.append(
@@ -366,6 +438,12 @@ def _asset_block(indent: str = "  ") -> str:
     for tex in _ASSET_TEXTURES:
         lines.append(f'{i2}<material name="{tex}" texture="{tex}" texuniform="false" '
                      'specular="0.1" shininess="0.1"/>')
+    if periodic:
+        lines.append(f'{i2}<texture name="periodic" type="2d" builtin="checker" width="64" '
+                     'height="64" rgb1="0.85 0.85 0.82" rgb2="0.1 0.1 0.1"/>')
+        for name, repeat in sorted(periodic.items()):
+            lines.append(f'{i2}<material name="{name}" texture="periodic" texuniform="false" '
+                         f'texrepeat="{repeat}" specular="0.1" shininess="0.1"/>')
     lines.append(f"{i1}</asset>")
     return "\n".join(lines)
 
@@ -411,7 +489,9 @@ def layout_to_mjcf(layout: Layout, *, texturedir: str | Path | None = None,
     out.append('    <quality shadowsize="0"/>')
     out.append("  </visual>")
     out.append("")
-    out.append(_asset_block())
+    periodic = dict(_periodic_material(b) for b in layout.boxes
+                    if b.material in PERIODIC_MATERIALS)
+    out.append(_asset_block(periodic=periodic))
     out.append("")
     out.append("  <default>")
     out.append("    <default class=\"visual\">")
@@ -431,10 +511,11 @@ def layout_to_mjcf(layout: Layout, *, texturedir: str | Path | None = None,
                'material="floor"/>')
     for b in layout.boxes:
         rot = f' euler="0 0 {_f(b.yaw)}"' if abs(b.yaw) > 1e-12 else ""
+        mat = _periodic_material(b)[0] if b.material in PERIODIC_MATERIALS else b.material
         out.append(
             f'    <geom name="{escape(b.name)}" class="collision" type="box" '
             f'pos="{_f(b.cx)} {_f(b.cy)} {_f(b.z0 + b.height / 2)}" '
-            f'size="{_f(b.hx)} {_f(b.hy)} {_f(b.height / 2)}"{rot} material="{b.material}"/>')
+            f'size="{_f(b.hx)} {_f(b.hy)} {_f(b.height / 2)}"{rot} material="{mat}"/>')
     for c in layout.cylinders:
         out.append(
             f'    <geom name="{escape(c.name)}" class="collision" type="cylinder" '
@@ -442,9 +523,10 @@ def layout_to_mjcf(layout: Layout, *, texturedir: str | Path | None = None,
             f'size="{_f(c.radius)} {_f(c.height / 2)}" material="{c.material}"/>')
     out.append("  </worldbody>")
     out.append("")
-    route = " ".join(f"{_f(x)} {_f(y)}" for x, y in layout.route)
     out.append("  <custom>")
-    out.append(f'    <numeric name="survey_route" data="{route}"/>')
+    if layout.route:
+        route = " ".join(f"{_f(x)} {_f(y)}" for x, y in layout.route)
+        out.append(f'    <numeric name="survey_route" data="{route}"/>')
     out.append(f'    <numeric name="start" data="{" ".join(_f(v) for v in layout.start)}"/>')
     out.append(f'    <numeric name="goal" data="{" ".join(_f(v) for v in layout.goal)}"/>')
     out.append("  </custom>")
@@ -455,77 +537,104 @@ def layout_to_mjcf(layout: Layout, *, texturedir: str | Path | None = None,
 # --------------------------------------------------------------------------- rasterization
 
 
-def rasterize(layout: Layout, resolution: float = 0.05, *,
-              z_band: tuple[float, float] = (0.15, 0.25)) -> np.ndarray:
+def layout_solids(layout: Layout) -> list[raster.Solid]:
+    """Return the layout's boxes and cylinders as rasterizer solids (``sim.raster``)."""
+    return [raster.upright_box(b.cx, b.cy, b.hx, b.hy, b.z0, b.height, b.yaw, b.name)
+            for b in layout.boxes] + [
+        raster.upright_cylinder(c.cx, c.cy, c.radius, c.z0, c.height, c.name)
+        for c in layout.cylinders]
+
+
+def rasterize(layout: Layout, resolution: float = CHECK_RESOLUTION, *,
+              z_band: tuple[float, float] | None = None) -> np.ndarray:
     """Occupancy of the geoms that cut the height band ``z_band``, on a grid over the floor.
 
     Cell ``(row, col)`` has centre ``((col + 0.5) * res, (row + 0.5) * res)`` (GridSpec with
-    origin (0, 0), row = y). A cell is occupied when its centre lies inside a footprint.
-    Used by the generator to check its own output; the tests rasterize independently.
+    origin (0, 0), row = y). A cell is occupied when it overlaps a footprint: the exact
+    rasterizer of ``sim.raster``, so with the default band (:data:`TRUTH_BAND`) this is
+    ``World.ground_truth(resolution)`` of the layout's scene, built without MuJoCo.
 
     Returns
     -------
     numpy.ndarray
         (rows, cols) bool.
     """
-    if resolution <= 0:
-        raise ValueError(f"resolution must be positive, got {resolution}")
+    try:
+        res = float(resolution)
+    except (TypeError, ValueError):
+        raise ValueError(f"resolution must be a number, got {resolution!r}") from None
+    if not (math.isfinite(res) and res > 0):
+        raise ValueError(f"resolution must be positive, got {resolution!r}")
     w, h = layout.size
-    rows, cols = round(h / resolution), round(w / resolution)
-    ys = (np.arange(rows) + 0.5) * resolution
-    xs = (np.arange(cols) + 0.5) * resolution
-    occ = np.zeros((rows, cols), dtype=bool)
-    lo, hi = z_band
-    for b in layout.boxes:
-        if b.z0 > hi or b.z0 + b.height < lo:
-            continue
-        r = math.hypot(b.hx, b.hy)
-        c0, c1 = np.searchsorted(xs, [b.cx - r, b.cx + r])
-        r0, r1 = np.searchsorted(ys, [b.cy - r, b.cy + r])
-        if c1 <= c0 or r1 <= r0:
-            continue
-        X, Y = np.meshgrid(xs[c0:c1] - b.cx, ys[r0:r1] - b.cy)
-        ca, sa = math.cos(b.yaw), math.sin(b.yaw)
-        u, v = ca * X + sa * Y, -sa * X + ca * Y
-        occ[r0:r1, c0:c1] |= (np.abs(u) <= b.hx) & (np.abs(v) <= b.hy)
-    for c in layout.cylinders:
-        if c.z0 > hi or c.z0 + c.height < lo:
-            continue
-        c0, c1 = np.searchsorted(xs, [c.cx - c.radius, c.cx + c.radius])
-        r0, r1 = np.searchsorted(ys, [c.cy - c.radius, c.cy + c.radius])
-        X, Y = np.meshgrid(xs[c0:c1] - c.cx, ys[r0:r1] - c.cy)
-        occ[r0:r1, c0:c1] |= X**2 + Y**2 <= c.radius**2
-    return occ
+    spec = GridSpec.from_bounds(0.0, 0.0, w, h, res)
+    return raster.rasterize(layout_solids(layout), spec, TRUTH_BAND if z_band is None else z_band)
 
 
-def _check(layout: Layout, res: float = 0.05) -> bool:
-    """Check that passable free space is one piece and route, start, goal are clear."""
+def check_layout(layout: Layout, resolution: float = CHECK_RESOLUTION, *,
+                 min_door: float | None = None) -> list[str]:
+    """List what keeps ``layout`` from being connected for the robot (empty: nothing).
+
+    On :func:`rasterize`'s grid: the cells whose centre lies more than the robot's
+    circumscribed radius from every occupied cell's centre (where it can turn in place)
+    must form one region (8-connected: diagonal steps count, as for the env's reachability
+    and the planners' moves) holding the start, the goal, every door's centre and
+    every survey waypoint; start, goal and waypoints keep :data:`ROUTE_CLEARANCE`; every
+    route leg stays in that region; every door is at least ``min_door`` wide (default the
+    robot's passage width on this grid, ``RobotGeometry.passage_width``).
+
+    Returns
+    -------
+    list of str
+        One line per problem.
+    """
+    res = float(resolution)
     occ = rasterize(layout, res)
-    dist = ndimage.distance_transform_edt(~occ) * res
-    passable = dist > ROBOT_RADIUS + res
-    _, n = ndimage.label(passable)
+    dist = raster.clearance(occ, res)
+    passable = dist > ROBOT.circumscribed_radius
+    labels, n = ndimage.label(passable, structure=np.ones((3, 3), bool))
+    problems = []
     if n != 1:
-        return False
-    pts = [*layout.route, layout.start[:2], layout.goal]
-    for x, y in pts:
-        r, c = int(y / res), int(x / res)
-        if dist[r, c] < ROUTE_CLEARANCE:
-            return False
+        sizes = np.bincount(labels.ravel())[1:]
+        problems.append(f"free space for the robot has {n} regions (cells {sorted(sizes)[::-1]})")
+    rows, cols = occ.shape
+
+    def cell(x: float, y: float) -> tuple[int, int]:
+        return min(max(int(y / res), 0), rows - 1), min(max(int(x / res), 0), cols - 1)
+
+    main = np.argmax(np.bincount(labels.ravel())[1:]) + 1 if n else 0
+    points = [("start", layout.start[:2]), ("goal", layout.goal)]
+    points += [(f"waypoint {k}", p) for k, p in enumerate(layout.route)]
+    for what, (x, y) in points:
+        r, c = cell(x, y)
+        if labels[r, c] != main:
+            problems.append(f"{what} ({x:.2f}, {y:.2f}) is not in the robot's free space")
+        elif dist[r, c] < ROUTE_CLEARANCE:
+            problems.append(f"{what} ({x:.2f}, {y:.2f}) is only {dist[r, c]:.2f} m clear "
+                            f"(needs {ROUTE_CLEARANCE:.2f})")
+    need = ROBOT.passage_width(res) if min_door is None else float(min_door)
+    for d in layout.doors:
+        if d.width < need - 1e-9:
+            problems.append(f"{d.name} is {d.width:.3f} m wide (needs {need:.3f})")
+        r, c = cell(d.x, d.y)
+        if labels[r, c] != main:
+            problems.append(f"{d.name} at ({d.x:.2f}, {d.y:.2f}) is blocked for the robot")
     # Every route leg keeps the robot clear (sampled every half cell).
     for (x0, y0), (x1, y1) in zip(layout.route[:-1], layout.route[1:], strict=True):
         n_s = max(2, int(math.hypot(x1 - x0, y1 - y0) / (res / 2)))
         t = np.linspace(0.0, 1.0, n_s)
         rr = ((y0 + t * (y1 - y0)) / res).astype(int)
         cc = ((x0 + t * (x1 - x0)) / res).astype(int)
-        if np.any(dist[rr, cc] < ROBOT_RADIUS + res):
-            return False
-    return True
+        if np.any(labels[rr, cc] != main):
+            problems.append(f"route leg ({x0:.2f}, {y0:.2f}) -> ({x1:.2f}, {y1:.2f}) "
+                            "leaves the robot's free space")
+    return problems
 
 
 # --------------------------------------------------------------------------- the generator
 
 
-def _partition(rng: np.random.Generator, length: float, wmin: float, wmax: float) -> list[float]:
+def partition_widths(rng: np.random.Generator, length: float, wmin: float, wmax: float
+                     ) -> list[float]:
     """Split ``length`` into room widths, each at least ``wmin`` and about at most ``wmax``."""
     n_lo = max(1, math.ceil(length / wmax))
     n_hi = max(n_lo, math.floor(length / wmin))
@@ -535,8 +644,8 @@ def _partition(rng: np.random.Generator, length: float, wmin: float, wmax: float
     return list(wmin + extra * share)
 
 
-def _overlaps(a: tuple[float, float, float, float], b: tuple[float, float, float, float],
-              margin: float) -> bool:
+def rects_overlap(a: tuple[float, float, float, float], b: tuple[float, float, float, float],
+                  margin: float) -> bool:
     """Axis-aligned rectangles (xmin, ymin, xmax, ymax) closer than ``margin``."""
     return not (a[2] + margin <= b[0] or b[2] + margin <= a[0]
                 or a[3] + margin <= b[1] or b[3] + margin <= a[1])
@@ -598,10 +707,10 @@ def generate_layout(seed: int, *, size: tuple[float, float] = (10.0, 8.0),
             yn = None
             ys = H - t - cw - t / 2
     boxes: list[Box] = []
-    boxes += _wall("wall_south", 0.0, t / 2, W, t / 2, wh, mat_offset=0)
-    boxes += _wall("wall_north", 0.0, H - t / 2, W, H - t / 2, wh, mat_offset=3)
-    boxes += _wall("wall_west", t / 2, t, t / 2, H - t, wh, mat_offset=5)
-    boxes += _wall("wall_east", W - t / 2, t, W - t / 2, H - t, wh, mat_offset=2)
+    boxes += wall_boxes("wall_south", 0.0, t / 2, W, t / 2, wh, mat_offset=0)
+    boxes += wall_boxes("wall_north", 0.0, H - t / 2, W, H - t / 2, wh, mat_offset=3)
+    boxes += wall_boxes("wall_west", t / 2, t, t / 2, H - t, wh, mat_offset=5)
+    boxes += wall_boxes("wall_east", W - t / 2, t, W - t / 2, H - t, wh, mat_offset=2)
     corr = Room("corridor", t, (ys + t / 2) if ys is not None else t,
                 W - t, (yn - t / 2) if yn is not None else H - t)
     rooms = [corr]
@@ -613,7 +722,7 @@ def generate_layout(seed: int, *, size: tuple[float, float] = (10.0, 8.0),
         sides.append(("n", yn, yn + t / 2, H - t))
     side_rooms: dict[str, list[Room]] = {}
     for side, ywall, r0, r1 in sides:
-        widths = _partition(rng, W - 2 * t, 2.5, 4.5)
+        widths = partition_widths(rng, W - 2 * t, 2.5, 4.5)
         xs = np.concatenate([[t], t + np.cumsum(widths)])
         gaps = []
         srooms = []
@@ -628,7 +737,7 @@ def generate_layout(seed: int, *, size: tuple[float, float] = (10.0, 8.0),
             dx = float(rng.uniform(lo, hi))
             gaps.append((dx - dw / 2, dx + dw / 2))
             doors.append(Door(f"door_{room.name}", dx, ywall, dw, "x", (room.name, "corridor")))
-        boxes += _wall(f"wall_corridor_{side}", t, ywall, W - t, ywall, wh, gaps,
+        boxes += wall_boxes(f"wall_corridor_{side}", t, ywall, W - t, ywall, wh, gaps,
                        mat_offset=int(rng.integers(8)))
         # Partitions between neighbouring rooms, some with a connecting door.
         for k in range(1, len(widths)):
@@ -640,7 +749,7 @@ def generate_layout(seed: int, *, size: tuple[float, float] = (10.0, 8.0),
                 pgaps.append((dy - dw / 2, dy + dw / 2))
                 doors.append(Door(f"door_{srooms[k - 1].name}_{srooms[k].name}", xp, dy, dw, "y",
                                   (srooms[k - 1].name, srooms[k].name)))
-            boxes += _wall(f"wall_{side}{k - 1}_{side}{k}", xp, r0, xp, r1, wh, pgaps,
+            boxes += wall_boxes(f"wall_{side}{k - 1}_{side}{k}", xp, r0, xp, r1, wh, pgaps,
                            mat_offset=int(rng.integers(8)))
         rooms += srooms
         side_rooms[side] = srooms
@@ -650,9 +759,9 @@ def generate_layout(seed: int, *, size: tuple[float, float] = (10.0, 8.0),
     if furniture:
         for room in rooms[1:]:
             room_doors = [d for d in doors if room.name in d.rooms]
-            furn_by_room[room.name] = _furnish(rng, room, room_doors, wh)
+            furn_by_room[room.name] = furnish_room(rng, room, room_doors, wh)
 
-    route, start, goal = _route(rng, rooms, doors, side_rooms, corr)
+    route, start, goal = _office_route(rng, rooms, doors, side_rooms, corr)
 
     def build(furn: dict[str, list[Box | Cylinder]]) -> Layout:
         fb = [p for ps in furn.values() for p in ps if isinstance(p, Box)]
@@ -660,30 +769,32 @@ def generate_layout(seed: int, *, size: tuple[float, float] = (10.0, 8.0),
         lay = Layout(size=(W, H), boxes=tuple(boxes + fb), cylinders=tuple(cylinders + fc),
                      rooms=tuple(rooms), doors=tuple(doors), route=tuple(route), start=start,
                      goal=goal, name=f"random_office_{int(seed)}", wall_height=wh, seed=int(seed))
-        return _transpose(lay) if vertical else lay
+        return transpose_layout(lay) if vertical else lay
 
     layout = build(furn_by_room)
     # Belt and braces: the construction rules should make this pass; if a rule was missed,
     # drop furniture (room by room, last placed first) until the checks hold.
     names = [n for n in furn_by_room if furn_by_room[n]]
-    while not _check(layout) and names:
+    while check_layout(layout) and names:
         for n in names:
             if furn_by_room[n]:
-                furn_by_room[n] = _drop_last_piece(furn_by_room[n])
+                furn_by_room[n] = drop_last_piece(furn_by_room[n])
         names = [n for n in names if furn_by_room[n]]
         layout = build(furn_by_room)
-    if not _check(layout):
-        raise RuntimeError(f"generate_layout({seed}) built a layout that fails its own checks")
+    problems = check_layout(layout)
+    if problems:
+        raise RuntimeError(f"generate_layout({seed}) built a layout that fails its own checks: "
+                           + "; ".join(problems))
     return layout
 
 
-def _drop_last_piece(parts: list[Box | Cylinder]) -> list[Box | Cylinder]:
+def drop_last_piece(parts: list[Box | Cylinder]) -> list[Box | Cylinder]:
     """Remove the last placed piece of furniture (all parts sharing its name prefix)."""
     prefix = parts[-1].name.rsplit("_", 1)[0]
     return [p for p in parts if p.name.rsplit("_", 1)[0] != prefix]
 
 
-def _furnish(rng: np.random.Generator, room: Room, doors: list[Door], wh: float
+def furnish_room(rng: np.random.Generator, room: Room, doors: list[Door], wh: float
              ) -> list[Box | Cylinder]:
     """Furniture against the walls of ``room``, clear of its doors and its centre."""
     keep_out = []
@@ -736,17 +847,18 @@ def _furnish(rng: np.random.Generator, room: Room, doors: list[Door], wh: float
         else:              # east wall
             x1, y0 = room.xmax, room.ymin + off
             rect = (x1 - depth, y0, x1, y0 + length)
-        if any(_overlaps(rect, z, 0.0) for z in keep_out):
+        if any(rects_overlap(rect, z, 0.0) for z in keep_out):
             continue
-        if any(_overlaps(rect, p, MIN_GAP) for p in placed):
+        if any(rects_overlap(rect, p, MIN_GAP) for p in placed):
             continue
         mcx, mcy = 0.5 * (rect[0] + rect[2]), 0.5 * (rect[1] + rect[3])
         name = f"{kind}_{room.name}_{k}"
         mat = mats[int(rng.integers(len(mats)))]
         if kind == "desk":
-            parts += _desk(name, mcx, mcy, length, depth, facing, mat)
+            parts += desk_parts(name, mcx, mcy, length, depth, facing, mat)
         else:
-            parts += _solid(name, mcx, mcy, length, depth, float(rng.uniform(h0, h1)), facing, mat)
+            parts += solid_block(name, mcx, mcy, length, depth, float(rng.uniform(h0, h1)),
+                                 facing, mat)
         placed.append(rect)
         k += 1
     # A pillar in some rooms: free-standing, MIN_GAP + its size away from everything.
@@ -755,9 +867,9 @@ def _furnish(rng: np.random.Generator, room: Room, doors: list[Door], wh: float
             px = float(rng.uniform(room.xmin + 1.0, room.xmax - 1.0))
             py = float(rng.uniform(room.ymin + 1.0, room.ymax - 1.0))
             rect = (px - 0.2, py - 0.2, px + 0.2, py + 0.2)
-            if any(_overlaps(rect, z, 0.0) for z in keep_out):
+            if any(rects_overlap(rect, z, 0.0) for z in keep_out):
                 continue
-            if any(_overlaps(rect, p, MIN_GAP) for p in placed):
+            if any(rects_overlap(rect, p, MIN_GAP) for p in placed):
                 continue
             if (px - room.xmin < 0.2 + MIN_GAP + 0.05 or room.xmax - px < 0.2 + MIN_GAP + 0.05
                     or py - room.ymin < 0.2 + MIN_GAP + 0.05
@@ -773,9 +885,10 @@ def _furnish(rng: np.random.Generator, room: Room, doors: list[Door], wh: float
     return parts
 
 
-def _route(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
-           side_rooms: dict[str, list[Room]], corr: Room
-           ) -> tuple[list[tuple[float, float]], tuple[float, float, float], tuple[float, float]]:
+def _office_route(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
+                  side_rooms: dict[str, list[Room]], corr: Room,
+                  ) -> tuple[list[tuple[float, float]], tuple[float, float, float],
+                             tuple[float, float]]:
     """Survey route along the corridor into every room via its door; start and goal."""
     yc = 0.5 * (corr.ymin + corr.ymax)
     entries = []  # (x along corridor, door, room)
@@ -808,7 +921,7 @@ def _route(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
     return route, (sx, sy, theta), (gx, gy)
 
 
-def _transpose(lay: Layout) -> Layout:
+def transpose_layout(lay: Layout) -> Layout:
     """Mirror a layout about the line y = x (a horizontal corridor becomes vertical)."""
     boxes = tuple(b._replace(cx=b.cy, cy=b.cx, hx=b.hy, hy=b.hx,
                              yaw=-b.yaw if b.yaw else 0.0)
@@ -878,13 +991,21 @@ waypoints >= 0.4 m from obstacles), start (x y theta, in lab_a), goal (x y, in o
 
 
 def _main(argv: list[str] | None = None) -> None:
-    """Print office.xml (``python -m sim.layout office``) or a random office (``... SEED``)."""
+    """Print office.xml, a random office or a family's layout as MJCF.
+
+    ``python -m sonarsift.sim.layout office`` (assets/office.xml), ``... SEED`` (a random
+    office) or ``... FAMILY SEED`` (e.g. ``maze 3``).
+    """
     import sys
+
+    from .families import family_mjcf
 
     args = sys.argv[1:] if argv is None else argv
     if not args or args[0] == "office":
         sys.stdout.write(layout_to_mjcf(office_layout(), texturedir="textures",
                                         header=OFFICE_HEADER))
+    elif len(args) == 2:
+        sys.stdout.write(family_mjcf(args[0], int(args[1])))
     else:
         sys.stdout.write(random_office(int(args[0])))
 

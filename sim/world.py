@@ -1,9 +1,8 @@
-"""The simulated office world: a static MJCF scene, a Pioneer-like robot, sonars and cameras.
+"""The simulated world: a static scene, the Pioneer-like robot, its sonar ring and stereo pair.
 
-``make_world`` loads a static scene (a built-in one or a user's MJCF file),
-attaches ``assets/pioneer.xml`` to it with :class:`mujoco.MjSpec`, and wraps the
-compiled model in a :class:`World`, which drives the robot, reads its sensors
-and rasterizes the ground truth. Everything it returns is plain numpy or a
+``make_world`` builds the scene with the robot attached (``sim.scene``) and wraps the
+compiled model in a :class:`World`, which drives the robot, reads its sensors and
+rasterizes the ground truth (``sim.raster``). Everything it returns is plain numpy or a
 ``fusion.types`` container: ``sim`` never hands out MuJoCo objects except
 ``World.model`` / ``World.data`` for callers who want them.
 
@@ -14,226 +13,53 @@ frame (x right, y down, z forward). See docs/world.md.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import warnings
 from collections.abc import Sequence
-from pathlib import Path
 
-try:
-    import mujoco
-except (ImportError, AttributeError, RuntimeError) as _exc:  # pragma: no cover - bad GL set-up
-    # mujoco imports its GL backend eagerly: a MUJOCO_GL naming a backend whose
-    # library is missing fails here with PyOpenGL's own obscure message.
-    from ._gl import INSTALL_HINT, GLUnavailableError
-
-    raise GLUnavailableError(
-        f"importing mujoco failed with MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} "
-        f"({type(_exc).__name__}: {_exc}); {INSTALL_HINT}"
-    ) from _exc
+import mujoco
 import numpy as np
 
 from ..fusion.types import GridSpec, SonarScan, StereoFrame
-from ._assets import asset_path, assets_dir
+from . import raster
 from .config import WorldConfig
+from .robot import RobotGeometry
+from .scene import (
+    BUILTIN_SCENES,
+    ROBOT_PREFIX,
+    SCENE_FAMILIES,
+    SONAR_NAMES,
+    aabb_xy_bounds,
+    as_start,
+    build_model,
+    is_floor,
+    yaw_quat,
+)
 
-__all__ = ["BUILTIN_SCENES", "ROBOT_PREFIX", "SONAR_NAMES", "World", "make_world"]
-
-#: Scene names make_world understands besides a file path.
-BUILTIN_SCENES = ("office", "random")
-
-#: Prefix of every robot element once attached ("pioneer/base", "pioneer/sonar_03", ...).
-ROBOT_PREFIX = "pioneer/"
-
-#: Sonar sites in ring order (ARIA numbering: 0 is the front-left side sonar, clockwise).
-SONAR_NAMES = tuple(f"sonar_{i:02d}" for i in range(16))
-
-#: Names in pioneer.xml that mark a scene file as already holding our robot.
-_ROBOT_MARKERS = {"left_wheel", "right_wheel", "left_motor", "right_motor", "sonar_00"}
-
-#: Clearance a default start pose keeps from every obstacle, metres (chassis half-diagonal
-#: is about 0.3 m from the axle; a little more so the first turn is free).
-_START_CLEARANCE = 0.4
-
-#: Sampling of the capsule axis when rasterizing a tilted capsule (vertical ones are exact).
-_CAPSULE_SAMPLES = 65
-
-#: Sides of the prism that stands in for a tilted cylinder's footprint.
-_CYLINDER_SIDES = 48
+__all__ = [
+    "BUILTIN_SCENES",
+    "ROBOT_PREFIX",
+    "SCENE_FAMILIES",
+    "SONAR_NAMES",
+    "World",
+    "WorldConfig",
+    "make_world",
+]
 
 #: How far past a sonar's last first echo its next fan is first cast, metres (see World.sonar).
 _CUTOFF_MARGIN = 0.5
 
 _OPENCV_FROM_MUJOCO_CAM = np.diag([1.0, -1.0, -1.0])
 
-
-def _yaw_quat(theta: float) -> list[float]:
-    return [math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2)]
-
-
-# --------------------------------------------------------------------------- loading
-
-
-def _load_scene(scene: str | os.PathLike, seed: int | None) -> tuple[mujoco.MjSpec, str]:
-    """Parse the static scene into an MjSpec; clear errors for missing and malformed files."""
-    if isinstance(scene, str) and scene == "random":
-        from . import layout  # lazily: the generator is only needed for random scenes
-
-        layout_seed = 0 if seed is None else int(seed)
-        xml = layout.random_office(layout_seed)
-        try:
-            spec = mujoco.MjSpec.from_string(xml)
-        except Exception as exc:
-            raise ValueError(
-                f"random layout (seed {layout_seed}) is not valid MJCF: {exc}"
-            ) from None
-        # The generated XML names textures relative to the built-in assets folder.
-        spec.modelfiledir = str(assets_dir())
-        return spec, f"random:{layout_seed}"
-    if isinstance(scene, str) and scene == "office":
-        path = asset_path("office.xml")
-        name = "office"
-    else:
-        if not isinstance(scene, (str, os.PathLike)):
-            raise ValueError(
-                f"scene must be one of {BUILTIN_SCENES} or a path to an MJCF file, got {scene!r}"
-            )
-        path = Path(scene).expanduser()
-        if not path.is_file():
-            raise FileNotFoundError(
-                f"scene file {str(path)!r} not found (built-in scenes: {', '.join(BUILTIN_SCENES)})"
-            )
-        name = str(path)
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:
-        raise ValueError(f"scene file {str(path)!r} could not be parsed: {exc}") from None
-    return spec, name
-
-
-def _check_static(spec: mujoco.MjSpec, scene_name: str) -> None:
-    """Refuse scenes that hold a robot (ours or any jointed body): static geometry only."""
-    names = set()
-    for group in (spec.bodies, spec.joints, spec.actuators, spec.sites, spec.cameras):
-        names.update(el.name for el in group if el.name)
-    if names & _ROBOT_MARKERS or any(n.startswith(ROBOT_PREFIX) for n in names):
-        raise ValueError(
-            f"scene {scene_name!r} already contains a Pioneer robot of ours "
-            "(pass the static scene, e.g. assets/office.xml, not assets/scene.xml): "
-            "make_world attaches the robot itself"
-        )
-    if spec.joints:
-        raise ValueError(
-            f"scene {scene_name!r} must hold static geometry only, but has joint "
-            f"{spec.joints[0].name or '(unnamed)'!r}"
-        )
-    if spec.actuators:
-        raise ValueError(f"scene {scene_name!r} must hold static geometry only, but has actuators")
-
-
-def _compile(spec: mujoco.MjSpec, scene_name: str) -> mujoco.MjModel:
-    try:
-        return spec.compile()
-    except Exception as exc:
-        raise ValueError(f"scene {scene_name!r} does not compile: {exc}") from None
-
-
-def _is_floor(model: mujoco.MjModel, g: int) -> bool:
-    return model.geom(g).name == "floor" or model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
-
-
-_BOX_SIGNS = np.array(np.meshgrid(*[[-1.0, 1.0]] * 3)).reshape(3, -1).T
-
-
-def _aabb_xy_bounds(
-    model: mujoco.MjModel, data: mujoco.MjData, geoms
-) -> tuple[float, float, float, float] | None:
-    """World (xmin, ymin, xmax, ymax) of the given geoms' bounding boxes; None if no geoms."""
-    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
-    for g in geoms:
-        corners = _BOX_SIGNS * model.geom_aabb[g, 3:] + model.geom_aabb[g, :3]
-        world = corners @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
-        lo = np.minimum(lo, world[:, :2].min(0))
-        hi = np.maximum(hi, world[:, :2].max(0))
-    if not np.all(np.isfinite(lo)):
-        return None
-    return (lo[0], lo[1], hi[0], hi[1])
-
-
-def _static_bounds(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...] | None:
-    """World (xmin, ymin, xmax, ymax) of the static non-floor geoms, from their AABBs."""
-    return _aabb_xy_bounds(model, data, [g for g in range(model.ngeom) if not _is_floor(model, g)])
-
-
-def _add_floor_and_light(spec: mujoco.MjSpec, scene_name: str) -> None:
-    """Give a scene without a floor plane a checker floor, and one without lights a lamp."""
-    model = _compile(spec, scene_name)
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    has_floor = any(_is_floor(model, g) for g in range(model.ngeom))
-    bounds = _static_bounds(model, data) or (-5.0, -5.0, 5.0, 5.0)
-    cx, cy = (bounds[0] + bounds[2]) / 2, (bounds[1] + bounds[3]) / 2
-    if not has_floor:
-        # One metre beyond the furthest geom: a start pose must be on the floor.
-        hx = (bounds[2] - bounds[0]) / 2 + 1.0
-        hy = (bounds[3] - bounds[1]) / 2 + 1.0
-        spec.add_texture(
-            name="sim_floor_tex",
-            type=mujoco.mjtTexture.mjTEXTURE_2D,
-            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-            width=256,
-            height=256,
-            rgb1=[0.55, 0.5, 0.45],
-            rgb2=[0.35, 0.32, 0.3],
-            mark=mujoco.mjtMark.mjMARK_RANDOM,
-            random=0.05,
-            markrgb=[0.8, 0.8, 0.8],
-        )
-        mat = spec.add_material(name="sim_floor_mat", texrepeat=[hx, hy])
-        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "sim_floor_tex"
-        spec.worldbody.add_geom(
-            name="floor",
-            type=mujoco.mjtGeom.mjGEOM_PLANE,
-            size=[hx, hy, 0.05],
-            pos=[cx, cy, 0.0],
-            material="sim_floor_mat",
-        )
-    if not spec.lights:
-        spec.worldbody.add_light(
-            name="sim_light",
-            pos=[cx, cy, 6.0],
-            dir=[0.0, 0.0, -1.0],
-            type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-            castshadow=False,
-            diffuse=[0.7, 0.7, 0.7],
-            ambient=[0.3, 0.3, 0.3],
-        )
-
-
-def _robot_spec(config: WorldConfig) -> mujoco.MjSpec:
-    """assets/pioneer.xml with the sonar height, cameras and speed limits of ``config``."""
-    robot = mujoco.MjSpec.from_file(str(asset_path("pioneer.xml")))
-    for name in SONAR_NAMES:
-        site = robot.site(name)
-        site.pos = [site.pos[0], site.pos[1], config.sonar_height]
-    half_b = config.stereo_baseline / 2
-    for cam_name, side in (("left_cam", 1.0), ("right_cam", -1.0)):
-        cam = robot.camera(cam_name)
-        cam.pos = [cam.pos[0], side * half_b, config.camera_mount_height]
-        cam.fovy = config.camera_fovy_deg
-    radius, track = _wheel_geometry(robot)
-    wheel_max = (config.max_linear_speed + config.max_angular_speed * track / 2) / radius
-    for act in robot.actuators:
-        act.ctrlrange = [-wheel_max, wheel_max]
-    return robot
-
-
-def _wheel_geometry(robot: mujoco.MjSpec) -> tuple[float, float]:
-    """Wheel radius and track (distance between the wheel contact lines), metres."""
-    radius = float(robot.geom("left_wheel").size[0])
-    track = float(robot.body("left_wheel").pos[1] - robot.body("right_wheel").pos[1])
-    return radius, track
+#: MuJoCo's primitive geom types as the rasterizer's solid kinds.
+_SOLID_KIND = {
+    int(mujoco.mjtGeom.mjGEOM_BOX): raster.BOX,
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): raster.CYLINDER,
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): raster.SPHERE,
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): raster.CAPSULE,
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): raster.ELLIPSOID,
+}
 
 
 def make_world(
@@ -248,15 +74,17 @@ def make_world(
     Parameters
     ----------
     scene : str or path-like, default "office"
-        ``"office"`` (assets/office.xml), ``"random"`` (a layout generated from
-        ``seed`` by :func:`sim.layout.random_office`) or the path of an MJCF file
-        with static geometry only (no joints, no robot; see docs/world.md).
+        ``"office"`` (assets/office.xml); a family of :data:`SCENE_FAMILIES`
+        (``"random"`` offices, ``"corridor"``, ``"clutter"``, ``"maze"``, ``"rooms"``:
+        the layout that ``sim.families.generate_family(scene, seed)`` draws); or the path
+        of an MJCF file with static geometry only (no joints, no robot; see docs/world.md).
     seed : int, optional
-        Seeds the random layout and the sonar noise (one ``numpy.random.Generator``).
+        Seeds the generated layout and the sonar noise (one ``numpy.random.Generator``).
         None: layout 0 and unseeded noise.
     start : (x, y, θ), optional
         Start pose of the robot; default the scene's ``<custom>`` numeric ``start``,
-        else the free spot nearest the floor's centre with 0.4 m clearance.
+        else the free spot nearest the floor's centre with the robot's turning clearance
+        (``RobotGeometry.turn_clearance`` for the config's sonar blind zone).
     config : WorldConfig, optional
         Robot, sensor and physics settings (default ``WorldConfig()``).
 
@@ -278,229 +106,8 @@ def make_world(
         raise ValueError(f"config must be a sim.WorldConfig, got {type(config).__name__}")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
         raise ValueError(f"seed must be an int or None, got {seed!r}")
-    spec, scene_name = _load_scene(scene, seed)
-    _check_static(spec, scene_name)
-    _add_floor_and_light(spec, scene_name)
-    spec.option.timestep = config.timestep
-    # implicitfast integrates the velocity actuators' damping implicitly: stable up to 10 ms.
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    # Elliptic friction cones: the default pyramidal cone's edges lie along the world axes,
-    # so tyre grip depended on the heading and a straight command at 0.75 m/s curved by up
-    # to 0.05 rad in 2.5 s; elliptic cones are isotropic (no curving) at about the same cost.
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    glob = spec.visual.global_
-    glob.offwidth = max(int(glob.offwidth), config.camera_width)
-    glob.offheight = max(int(glob.offheight), config.camera_height)
-    # No multisampling: llvmpipe shades every sample on the CPU, and SIFT wants crisp
-    # texels rather than smoothed edges.
-    spec.visual.quality.offsamples = 0
-    robot = _robot_spec(config)
-    mount = spec.worldbody.add_frame(name="pioneer_mount")
-    if start is not None:
-        start_pose = _as_start(start)
-        mount.pos = [start_pose[0], start_pose[1], 0.0]
-        mount.quat = _yaw_quat(start_pose[2])
-    spec.attach(robot, prefix=ROBOT_PREFIX, frame=mount)
-    model = _compile(spec, scene_name)
+    model, scene_name = build_model(scene, seed=seed, start=start, config=config)
     return World(model, config=config, seed=seed, start=start, scene_name=scene_name)
-
-
-def _as_start(start: Sequence[float]) -> np.ndarray:
-    try:
-        arr = np.asarray(start, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"start must be (x, y) or (x, y, theta), got {start!r}") from None
-    if arr.shape[0] == 2:
-        arr = np.append(arr, 0.0)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"start must be (x, y) or (x, y, theta) finite numbers, got {start!r}")
-    return arr
-
-
-# --------------------------------------------------------------------------- ground truth
-
-
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull of 2-D points (Andrew's monotone chain)."""
-    pts = np.unique(np.round(points, 12), axis=0)
-    if len(pts) < 3:
-        return pts
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def _slab_polygon(verts: np.ndarray, edges: np.ndarray, lo: float, hi: float) -> np.ndarray | None:
-    """Footprint (convex polygon) of a convex polytope clipped to the slab lo <= z <= hi.
-
-    The vertices of polytope ∩ slab are the polytope's vertices inside the slab
-    and the crossings of its edges with the two planes; their xy convex hull is
-    the exact footprint.
-    """
-    z = verts[:, 2]
-    pts = [verts[(z >= lo) & (z <= hi), :2]]
-    a, b = verts[edges[:, 0]], verts[edges[:, 1]]
-    for plane in (lo, hi):
-        za, zb = a[:, 2] - plane, b[:, 2] - plane
-        cut = za * zb < 0
-        if np.any(cut):
-            t = za[cut] / (za[cut] - zb[cut])
-            pts.append(a[cut, :2] + t[:, None] * (b[cut, :2] - a[cut, :2]))
-    pts = np.concatenate(pts)
-    if len(pts) < 3:
-        return None
-    hull = _convex_hull(pts)
-    return hull if len(hull) >= 3 else None
-
-
-def _box_polytope(half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    edges = np.array(
-        [(i, j) for i in range(8) for j in range(i + 1, 8) if np.sum(signs[i] != signs[j]) == 1]
-    )
-    return signs * half, edges
-
-
-def _prism_polytope(radius: float, half_len: float, sides: int) -> tuple[np.ndarray, np.ndarray]:
-    # Circumscribed polygon: the prism contains the cylinder (errs on the occupied side).
-    ang = np.arange(sides) * 2 * np.pi / sides
-    r = radius / math.cos(math.pi / sides)
-    ring = np.stack([r * np.cos(ang), r * np.sin(ang)], 1)
-    verts = np.concatenate(
-        [np.c_[ring, np.full(sides, -half_len)], np.c_[ring, np.full(sides, half_len)]]
-    )
-    k = np.arange(sides)
-    edges = np.concatenate(
-        [np.c_[k, (k + 1) % sides], np.c_[k + sides, (k + 1) % sides + sides], np.c_[k, k + sides]]
-    )
-    return verts, edges
-
-
-#: Overlaps thinner than this (metres) do not count: a face lying exactly on a
-#: cell boundary does not mark the neighbouring cell.
-_TOUCH = 1e-9
-
-
-def _overlaps_polygon(poly: np.ndarray, x: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
-    """Cells (centres x, y, half-size h) that overlap a convex CCW polygon: exact SAT test.
-
-    Separating-axis theorem for two convex sets: the cell's two axes, then each
-    polygon edge's normal (the cell is cut off by an edge when even its corner
-    furthest inside lies outside).
-    """
-    out = (x - h < poly[:, 0].max() - _TOUCH) & (x + h > poly[:, 0].min() + _TOUCH)
-    out &= (y - h < poly[:, 1].max() - _TOUCH) & (y + h > poly[:, 1].min() + _TOUCH)
-    for i in range(len(poly)):
-        ax, ay = poly[i]
-        bx, by = poly[(i + 1) % len(poly)]
-        ex, ey = bx - ax, by - ay
-        reach = h * (abs(ex) + abs(ey))
-        out &= ex * (y - ay) - ey * (x - ax) + reach > _TOUCH * math.hypot(ex, ey)
-    return out
-
-
-def _overlaps_disc(cx: float, cy: float, r2: float, x: np.ndarray, y: np.ndarray, h: float):
-    """Cells (centres x, y, half-size h) that overlap the disc of squared radius r2."""
-    dx = np.maximum(np.abs(x - cx) - h, 0.0)
-    dy = np.maximum(np.abs(y - cy) - h, 0.0)
-    return dx * dx + dy * dy < r2 - _TOUCH
-
-
-def _rasterize_geom(
-    gtype: int,
-    size: np.ndarray,
-    pos: np.ndarray,
-    rot: np.ndarray,
-    lo: float,
-    hi: float,
-    X: np.ndarray,
-    Y: np.ndarray,
-    half_cell: float,
-) -> np.ndarray | None:
-    """Cells (centres X, Y, half-size half_cell) overlapping the geom's footprint in the band.
-
-    The footprint is the xy projection of geom ∩ {lo <= z <= hi}; a cell is
-    marked when it shares a positive area with it (an occupancy cell holds an
-    obstacle if any part of it does, so a 3 cm desk panel is never lost between
-    cell centres). Exact for boxes (any rotation), vertical cylinders, spheres
-    and vertical capsules; tilted cylinders use a circumscribed 48-gon prism and
-    tilted capsules 65 spheres along the axis. Ellipsoids alone still use the
-    cell-centre rule (no closed-form overlap test). None if the geom misses the band.
-    """
-    G = mujoco.mjtGeom
-    if gtype == G.mjGEOM_BOX:
-        v, e = _box_polytope(size[:3])
-        poly = _slab_polygon(v @ rot.T + pos, e, lo, hi)
-        return None if poly is None else _overlaps_polygon(poly, X, Y, half_cell)
-    if gtype == G.mjGEOM_CYLINDER:
-        r, h = size[0], size[1]
-        axis = rot[:, 2]
-        if abs(axis[2]) > 1 - 1e-9:
-            if pos[2] + h < lo or pos[2] - h > hi:
-                return None
-            return _overlaps_disc(pos[0], pos[1], r * r, X, Y, half_cell)
-        v, e = _prism_polytope(r, h, _CYLINDER_SIDES)
-        poly = _slab_polygon(v @ rot.T + pos, e, lo, hi)
-        return None if poly is None else _overlaps_polygon(poly, X, Y, half_cell)
-    if gtype == G.mjGEOM_SPHERE:
-        dz = max(lo - pos[2], 0.0, pos[2] - hi)
-        if dz > size[0]:
-            return None
-        return _overlaps_disc(pos[0], pos[1], size[0] ** 2 - dz**2, X, Y, half_cell)
-    if gtype == G.mjGEOM_ELLIPSOID:
-        # (p-c)^T A (p-c) <= 1, minimized over z in the band in closed form.
-        A = rot @ np.diag(1.0 / size[:3] ** 2) @ rot.T
-        dx, dy = X - pos[0], Y - pos[1]
-        dz = np.clip(-(A[0, 2] * dx + A[1, 2] * dy) / A[2, 2], lo - pos[2], hi - pos[2])
-        q = (
-            A[0, 0] * dx * dx
-            + A[1, 1] * dy * dy
-            + A[2, 2] * dz * dz
-            + 2 * (A[0, 1] * dx * dy + A[0, 2] * dx * dz + A[1, 2] * dy * dz)
-        )
-        out = q <= 1.0
-        return out if out.any() else None
-    if gtype == G.mjGEOM_CAPSULE:
-        r, h = size[0], size[1]
-        axis = rot[:, 2]
-        if abs(axis[2]) > 1 - 1e-9:
-            # Vertical: the segment point nearest the band gives the widest circle.
-            seg_lo, seg_hi = pos[2] - h, pos[2] + h
-            dz = max(lo - seg_hi, 0.0, seg_lo - hi)
-            ts = [0.0]
-            centres = [(pos[0], pos[1], dz)]
-        else:
-            ts = np.linspace(-h, h, _CAPSULE_SAMPLES)
-            centres = [
-                (
-                    pos[0] + t * axis[0],
-                    pos[1] + t * axis[1],
-                    max(lo - (pos[2] + t * axis[2]), 0.0, pos[2] + t * axis[2] - hi),
-                )
-                for t in ts
-            ]
-        out = np.zeros(X.shape, bool)
-        for cx, cy, dz in centres:
-            if dz <= r:
-                out |= _overlaps_disc(cx, cy, r * r - dz * dz, X, Y, half_cell)
-        return out if out.any() else None
-    return None
-
-
-# --------------------------------------------------------------------------- the world
 
 
 class World:
@@ -515,13 +122,17 @@ class World:
     model : mujoco.MjModel
     data : mujoco.MjData
     scene_name : str
-        ``"office"``, ``"random:<seed>"`` or the scene file's path.
+        ``"office"``, ``"<family>:<seed>"`` (e.g. ``"maze:3"``) or the scene file's path.
     default_start : ndarray (3,) or None
         The scene's ``<custom>`` numeric ``start`` (x, y, θ).
     default_goal : ndarray (2,) or None
         The scene's ``<custom>`` numeric ``goal`` (x, y).
     start : ndarray (3,)
         The pose :meth:`reset` returns to by default.
+    robot_geometry : RobotGeometry
+        The robot's footprint, extents and radii in its own frame, from this world's
+        compiled model: the robot geoms that can touch the scene (chassis, wheels, caster;
+        not the visual-only ones). Equal to ``sim.robot_geometry()``, which needs no world.
     """
 
     def __init__(
@@ -565,7 +176,7 @@ class World:
         ]
         robot = m.body_rootid[m.geom_bodyid] == self._base
         static = (m.body_weldid[m.geom_bodyid] == 0) & ~robot
-        floor = np.array([_is_floor(m, g) for g in range(m.ngeom)], bool) & static
+        floor = np.array([is_floor(m, g) for g in range(m.ngeom)], bool) & static
         self._robot_geom = robot
         self._floor_geom = floor
         self._obstacle_geom = static & ~floor
@@ -595,6 +206,11 @@ class World:
         self._ray_cutoff = np.full(nsonar, config.sonar_max_range)
         self._floor_z = self._floor_height()
         mujoco.mj_kinematics(m, self.data)
+        # The robot is attached level at its mount, so its frame is the base body's frame.
+        collide = (m.geom_contype | m.geom_conaffinity) != 0
+        self.robot_geometry = RobotGeometry.from_model(
+            m, self.data, self._base, np.flatnonzero(robot & collide)
+        )
         self._floor_rect = self._floor_extent()
         self.default_start = self._numeric("start", (2, 3))
         if self.default_start is not None and self.default_start.shape[0] == 2:
@@ -602,7 +218,7 @@ class World:
         goal = self._numeric("goal", (2,))
         self.default_goal = goal
         if start is not None:
-            self.start = _as_start(start)
+            self.start = as_start(start)
         elif self.default_start is not None:
             self.start = self.default_start.copy()
         else:
@@ -655,24 +271,23 @@ class World:
             lo, hi = np.minimum(lo, world[:, :2].min(0)), np.maximum(hi, world[:, :2].max(0))
         if np.all(np.isfinite(lo)):
             return (lo[0], lo[1], hi[0], hi[1])
-        bounds = _aabb_xy_bounds(m, d, np.flatnonzero(self._obstacle_geom))
+        bounds = aabb_xy_bounds(m, d, np.flatnonzero(self._obstacle_geom))
         if bounds is None:
             return (-5.0, -5.0, 5.0, 5.0)
         return (bounds[0] - 0.5, bounds[1] - 0.5, bounds[2] + 0.5, bounds[3] + 0.5)
 
     def _free_start(self) -> np.ndarray:
-        from scipy import ndimage
-
         occ, spec = self.ground_truth(0.05)
         # Centre-to-centre distance overstates the gap to a cell's edge by half a cell.
-        clearance = (ndimage.distance_transform_edt(~occ) - 0.5) * spec.resolution
+        clearance = raster.clearance(occ, spec.resolution) - spec.resolution / 2
         X, Y = spec.cell_centres()
         xmin, ymin, xmax, ymax = self._floor_rect
         edge = np.minimum.reduce([X - xmin, xmax - X, Y - ymin, ymax - Y])
-        ok = (clearance >= _START_CLEARANCE) & (edge >= _START_CLEARANCE)
+        need = self.robot_geometry.turn_clearance(self.config.sonar_min_range)
+        ok = (clearance >= need) & (edge >= need)
         if not ok.any():
             raise ValueError(
-                f"scene {self.scene_name!r} has no free spot with {_START_CLEARANCE} m clearance "
+                f"scene {self.scene_name!r} has no free spot with {need:.3f} m clearance "
                 "for the robot: pass start=(x, y, theta)"
             )
         cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
@@ -717,7 +332,7 @@ class World:
         ValueError
             The pose is off the floor or inside an obstacle.
         """
-        pose = self.start if start is None else _as_start(start)
+        pose = self.start if start is None else as_start(start)
         xmin, ymin, xmax, ymax = self._floor_rect
         if not (xmin <= pose[0] <= xmax and ymin <= pose[1] <= ymax):
             raise ValueError(
@@ -727,7 +342,7 @@ class World:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[self._qadr : self._qadr + 3] = [pose[0], pose[1], self._floor_z]
-        d.qpos[self._qadr + 3 : self._qadr + 7] = _yaw_quat(pose[2])
+        d.qpos[self._qadr + 3 : self._qadr + 7] = yaw_quat(pose[2])
         mujoco.mj_forward(m, d)
         hit = self._obstacle_contact()
         occ, spec = self.ground_truth(0.05)
@@ -783,27 +398,15 @@ class World:
         nstep = max(1, round(duration / self.model.opt.timestep))
         mujoco.mj_step(self.model, self.data, nstep)
 
-    @functools.cached_property
+    @property
     def robot_footprint(self) -> tuple[float, float, float, float]:
         """``(x_min, x_max, y_min, y_max)``: the robot's collision geoms in its own frame, metres.
 
-        The xy bounding box of every robot geom that can touch the scene (the
-        chassis, wheels and caster; not the visual-only geoms), in the robot
-        frame (x forward, y left). Safety checks such as the autopilot's use it.
+        The xy bounding box of :attr:`robot_geometry`'s footprint (robot frame: x forward,
+        y left). Safety checks such as the autopilot's use it.
         """
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        R0, p0 = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
-        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
-        pts = []
-        for g in np.flatnonzero(self._robot_geom & ((m.geom_contype | m.geom_conaffinity) != 0)):
-            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
-            corners = centre + signs * half
-            world = d.geom_xpos[g] + corners @ d.geom_xmat[g].reshape(3, 3).T
-            pts.append((world - p0) @ R0)
-        xy = np.concatenate(pts)[:, :2]
-        return (float(xy[:, 0].min()), float(xy[:, 0].max()),
-                float(xy[:, 1].min()), float(xy[:, 1].max()))
+        g = self.robot_geometry
+        return (-g.back, g.front, -g.right, g.left)
 
     def pose(self) -> np.ndarray:
         """Return the true robot pose (x, y, θ) of the wheel-axle midpoint, θ in (−π, π]."""
@@ -893,8 +496,8 @@ class World:
             ranges[redo] = dist_hit[redo, k[redo]]
         no_echo = ~(ranges < R)
         if self._cutoff_shortcut:
-            # Half a metre past the last echo: measured on the office drive
-            # (benchmarks/bench_world.py), fewer than one fan in 50 is cast twice.
+            # Half a metre past the last echo: an echo seldom moves that far
+            # between scans, so few fans need the second, full-range cast.
             self._ray_cutoff = np.where(no_echo, R, np.minimum(ranges + _CUTOFF_MARGIN, R))
         poses = np.column_stack([pnts[:, 0], pnts[:, 1], np.arctan2(rots[:, 1, 0], rots[:, 0, 0])])
         if cfg.specular_prob > 0 or cfg.dropout_prob > 0 or cfg.range_sigma_rel > 0:
@@ -994,10 +597,10 @@ class World:
         A cell is occupied when it overlaps (shares a positive area with) the
         footprint of a static geom (not the floor, not the robot) cut to the band
         ``sonar_height ± truth_band``: the xy projection of geom ∩ band, exact for
-        boxes and for upright cylinders and capsules, spheres and ellipsoids (see
-        ``_rasterize_geom``). Mesh and height-field geoms are skipped with a warning.
-        The grid covers the floor's extent (for an infinite plane: the static geoms'
-        bounds plus 0.5 m).
+        boxes and for upright cylinders and capsules and spheres (``sim.raster``, the
+        rasterizer the layout generators check their scenes with). Mesh and height-field
+        geoms are skipped with a warning. The grid covers the floor's extent (for an
+        infinite plane: the static geoms' bounds plus 0.5 m).
 
         Returns
         -------
@@ -1015,39 +618,31 @@ class World:
             return occ.copy(), spec
         xmin, ymin, xmax, ymax = self._floor_rect
         spec = GridSpec.from_bounds(xmin, ymin, xmax, ymax, res)
-        occ = np.zeros(spec.shape, bool)
-        m, d = self.model, self.data
-        lo = self._floor_z + self.config.sonar_height - self.config.truth_band
-        hi = self._floor_z + self.config.sonar_height + self.config.truth_band
-        G = mujoco.mjtGeom
-        for g in np.flatnonzero(self._obstacle_geom):
-            gtype = int(m.geom_type[g])
-            if gtype in (G.mjGEOM_MESH, G.mjGEOM_HFIELD, G.mjGEOM_SDF):
-                warnings.warn(
-                    f"ground_truth skips {m.geom(g).name or g!r}: "
-                    "mesh/hfield geoms are not rasterized",
-                    stacklevel=2,
-                )
-                continue
-            if gtype == G.mjGEOM_PLANE:
-                continue
-            pos = d.geom_xpos[g].copy()
-            rot = d.geom_xmat[g].reshape(3, 3).copy()
-            # Window of cells under the geom's bounding radius.
-            rad = float(m.geom_rbound[g]) + res
-            r0, c0 = spec.world_to_cell(pos[0] - rad, pos[1] - rad, check=False)
-            r1, c1 = spec.world_to_cell(pos[0] + rad, pos[1] + rad, check=False)
-            r0, c0 = max(int(r0), 0), max(int(c0), 0)
-            r1, c1 = min(int(r1) + 1, spec.shape[0]), min(int(c1) + 1, spec.shape[1])
-            if r0 >= r1 or c0 >= c1:
-                continue
-            rows, cols = np.mgrid[r0:r1, c0:c1]
-            X, Y = spec.cell_to_world(rows, cols)
-            mask = _rasterize_geom(gtype, m.geom_size[g], pos, rot, lo, hi, X, Y, res / 2)
-            if mask is not None:
-                occ[r0:r1, c0:c1] |= mask
+        band = (
+            self._floor_z + self.config.sonar_height - self.config.truth_band,
+            self._floor_z + self.config.sonar_height + self.config.truth_band,
+        )
+        occ = raster.rasterize(self._static_solids(), spec, band)
         self._truth_cache[res] = (occ, spec)
         return occ.copy(), spec
+
+    def _static_solids(self) -> list[raster.Solid]:
+        """Return the static obstacle geoms as rasterizer solids (meshes, height fields skipped)."""
+        m, d = self.model, self.data
+        solids = []
+        for g in np.flatnonzero(self._obstacle_geom):
+            kind = _SOLID_KIND.get(int(m.geom_type[g]))
+            if kind is None:
+                if int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE):
+                    warnings.warn(
+                        f"ground_truth skips {m.geom(g).name or g!r}: "
+                        "mesh/hfield geoms are not rasterized",
+                        stacklevel=3,
+                    )
+                continue
+            solids.append(raster.Solid(kind, m.geom_size[g].copy(), d.geom_xpos[g].copy(),
+                                       d.geom_xmat[g].reshape(3, 3).copy(), m.geom(g).name))
+        return solids
 
     # ----------------------------------------------------------------- lifetime
 

@@ -54,6 +54,14 @@ def _int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
 
 
+def _seed(text: str) -> int:
+    v = _int(text)
+    if v < 0:
+        # numpy's generators take seeds >= 0: refuse here, naming the flag.
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
 def _topics(text: str) -> tuple[str, ...]:
     names = tuple(t.strip() for t in text.split(","))
     if not all(names):
@@ -71,15 +79,15 @@ def _stereo(text: str) -> tuple[str, str] | bool:
     return names
 
 
-def _presets() -> list[str]:
-    # Kept in sync with benchmarks.survey.PRESETS without importing numpy for --help.
-    return ["fast", "full", "tiny"]
+#: The presets' names, kept in sync with sonarsift.experiment.survey.PRESETS
+#: (tested) without importing numpy for --help.
+PRESET_NAMES = ("fast", "full", "tiny")
 
 
 _NO_ECHO_HELP = (
-    "how sonar readings with no echo are used: free (clear the cone to max range at reduced "
-    "weight, the sonar model's default) or skip (ignore them; see docs/benchmarks.md) "
-    "(default: free)"
+    "how sonar readings with no echo are used: skip (ignore them, the sonar model's "
+    "default) or free (clear the cone to max range at reduced weight; see "
+    "docs/benchmarks.md) (default: skip)"
 )
 
 
@@ -103,13 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start pose in metres and radians (default: the scene's)")
     r.add_argument("--goal", type=_floats(2, "X,Y"), metavar="X,Y",
                    help="goal in metres (default: the scene's, else a far reachable cell)")
-    r.add_argument("--seed", type=_int, default=0, help="seed of noise, goal and planner "
+    r.add_argument("--seed", type=_seed, default=0, help="seed of noise, goal and planner "
                                                         "(default: 0)")
-    r.add_argument("--preset", choices=_presets(), default="fast",
+    r.add_argument("--preset", choices=PRESET_NAMES, default="fast",
                    help="fast: 0.05 m grid, 320x240 images, stereo every 0.8 s (what CI "
-                        "runs, ~15 s); full: stereo every 0.2 s; tiny: 0.1 m, 96x72, for "
+                        "runs); full: stereo every 0.2 s; tiny: 0.1 m, 96x72, for "
                         "tests (default: fast)")
-    r.add_argument("--no-echo", choices=("free", "skip"), default="free",
+    r.add_argument("--no-echo", choices=("skip", "free"), default="skip",
                    help=_NO_ECHO_HELP)
     r.add_argument("--out", default="sonarsift-out", help="output folder (default: sonarsift-out)")
     r.set_defaults(func=_cmd_reproduce)
@@ -127,8 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local process pool or Ray (optional extra) (default: local)")
     b.add_argument("--address", default=None,
                    help="Ray cluster address (default: start a local Ray for the run)")
-    b.add_argument("--preset", choices=_presets(), default="fast", help="(default: fast)")
-    b.add_argument("--no-echo", choices=("free", "skip"), default="free",
+    b.add_argument("--preset", choices=PRESET_NAMES, default="fast", help="(default: fast)")
+    b.add_argument("--no-echo", choices=("skip", "free"), default="skip",
                    help=_NO_ECHO_HELP)
     b.add_argument("--out", default="sonarsift-bench", help="results folder "
                                                             "(default: sonarsift-bench)")
@@ -172,8 +180,8 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--scene", default="office", help="built-in scene or MJCF path")
     rec.add_argument("--start", type=_floats(3, "X,Y,THETA"), metavar="X,Y,THETA")
     rec.add_argument("--seed", type=_int, default=0)
-    rec.add_argument("--preset", choices=_presets(), default="fast")
-    rec.add_argument("--no-echo", choices=("free", "skip"), default="free",
+    rec.add_argument("--preset", choices=PRESET_NAMES, default="fast")
+    rec.add_argument("--no-echo", choices=("skip", "free"), default="skip",
                    help=_NO_ECHO_HELP)
     rec.add_argument("--images", action="store_true", help="also store the stereo images")
     rec.add_argument("--format", choices=("npz", "rosbag2"), default="npz",

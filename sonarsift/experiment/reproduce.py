@@ -69,7 +69,9 @@ def reproduce(
     from . import figures
     from .report import check_writable, reproduce_report, write_json, write_text
     from .survey import (
+        CLOSED_LOOP_MAPS,
         choose_goal,
+        drive_closed_loop,
         explore_radii,
         make_survey_world,
         plan_and_drive,
@@ -102,7 +104,10 @@ def reproduce(
         maps = mapper.maps()
         map_scores = score_maps(mapper, truth, maps)
         paths = plan_and_drive(world, maps, PLAN_MAPS, spec, truth, start_pose, goal, pre,
-                               seed=seed)
+                               seed=seed, observed=mapper.observed("fused"))
+        closed = {CLOSED_LOOP_MAPS[m]: drive_closed_loop(world, mapper, m, start_pose, goal, pre,
+                                                         seed=seed)
+                  for m in CLOSED_LOOP_MAPS}
     t_total = time.perf_counter() - t0
 
     # --- figures ---------------------------------------------------------
@@ -195,6 +200,8 @@ def reproduce(
         "maps": map_scores,
         "paths": {k: {kk: vv for kk, vv in v.items() if kk not in ("path", "trajectory")}
                   for k, v in paths.items()},
+        "closed_loop": {k: {kk: vv for kk, vv in v.items() if kk != "trajectory"}
+                        for k, v in closed.items()},
         "claims": claims,
         "brier_on_sonar_cells": common,
     }

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "CLOSED_LOOP_MAPS",
     "METHODS",
     "PLAN_MAPS",
     "PLAN_ROBOT_RADIUS",
@@ -32,6 +33,7 @@ __all__ = [
     "Preset",
     "SurveyResult",
     "choose_goal",
+    "drive_closed_loop",
     "drive_path",
     "explore_budget",
     "explore_radii",
@@ -47,6 +49,7 @@ __all__ = [
     "steering_map",
     "survey_metrics",
     "survey_route",
+    "unknown_share",
 ]
 
 
@@ -99,11 +102,11 @@ class Preset:
         Obstacle inflation of the potential-field planner on the maps, metres
         (:data:`PLAN_ROBOT_RADIUS`); the MuJoCo drive and ``path_metrics`` on
         the ground truth judge the paths with the real robot.
-    no_echo : {"free", "skip"}
+    no_echo : {"skip", "free"}
         How the sonar inverse model uses a reading with no echo
-        (``fusion.SonarModel.no_echo``): the default "free" clears the
-        cone out to R_max at reduced weight; "skip" ignores the reading, the
-        better choice when echoes are lost to specular reflection
+        (``fusion.SonarModel.no_echo``): the default "skip" ignores it; "free"
+        clears the cone out to R_max at reduced weight, which erases walls
+        whose echoes are lost to specular reflection
         (``python -m sonarsift.benchmarks.study_no_echo``, docs/benchmarks.md).
     """
 
@@ -119,7 +122,7 @@ class Preset:
     max_drive_s: float = 120.0
     noise: bool = True
     plan_robot_radius: float = PLAN_ROBOT_RADIUS
-    no_echo: str = "free"
+    no_echo: str = "skip"
 
     def __post_init__(self) -> None:
         if self.no_echo not in ("free", "skip"):
@@ -323,7 +326,7 @@ class SurveyResult:
     sample_landmarks: Any = None
 
 
-def sonar_model_for(cfg, no_echo: str = "free"):
+def sonar_model_for(cfg, no_echo: str = "skip"):
     """Build the sonar inverse model matching a world's sonar ring.
 
     The env's model (``sim.env.fusion_sonar_model``: aperture and ranges from
@@ -644,7 +647,7 @@ def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
 
 
 def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: Preset,
-                   *, seed: int = 0) -> dict[str, dict]:
+                   *, seed: int = 0, observed: np.ndarray | None = None) -> dict[str, dict]:
     """Plan on each map in ``names``, drive each path, score it against ground truth.
 
     Returns
@@ -653,8 +656,11 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
         Per map name: ``status``, ``reached`` (plan reached the goal and the
         robot got there), ``plan_reached``, ``drive_reached``, ``collision``
         (MuJoCo), ``length_m``, ``length_ratio``, ``min_clearance_m``,
-        ``planning_time_s``, ``escapes``, and the arrays ``path``,
-        ``trajectory`` (dropped before JSON).
+        ``planning_time_s``, ``escapes``, ``unknown_share`` (with
+        ``observed``: the share of the path, sampled every half cell, over
+        cells no sensor observed; the planner treats them as free, as nav2's
+        ``allow_unknown``), and the arrays ``path``, ``trajectory`` (dropped
+        before JSON).
     """
     from .. import planner
 
@@ -687,10 +693,86 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
             "path_collides_truth": bool(pm.get("collides", False)),
             "planning_time_s": float(res.time_s),
             "escapes": int(getattr(res, "escapes", 0)),
+            "unknown_share": unknown_share(path, spec, observed),
             "path": path,
             "trajectory": drive.trajectory,
         }
     return out
+
+
+def unknown_share(path: np.ndarray, spec, observed: np.ndarray | None) -> float:
+    """Share of ``path`` (sampled every half cell) over cells no sensor observed; NaN without."""
+    from .. import planner
+
+    if observed is None or len(path) < 2:
+        return float("nan")
+    pts = planner.densify(path, 0.5 * spec.resolution)
+    r, c = spec.world_to_cell(pts[:, 0], pts[:, 1], check=False)
+    inside = spec.in_bounds(r, c)
+    seen = np.zeros(len(pts), bool)
+    seen[inside] = np.asarray(observed, bool)[r[inside], c[inside]]
+    return float(1.0 - seen.mean())
+
+
+#: The live map each method's closed-loop drive steers by.
+CLOSED_LOOP_MAPS = {"bayes": "bayes_fused", "ds": "ds_fused"}
+
+
+def drive_closed_loop(world, mapper, method: str, start, goal, preset: Preset, *,
+                      seed: int = 0) -> dict:
+    """Drive to ``goal`` replanning on the live map of ``method``, mapping as it goes.
+
+    The closed-loop counterpart of :func:`plan_and_drive`: a copy of the
+    survey's mapper keeps taking every scan (and stereo frame, at the
+    survey's rate) and the robot's footprint, and a
+    :class:`planner.GoalNavigator` (the env autopilot's machinery: plan,
+    tight A*, frontiers towards the goal, safety guard) steers on the fused
+    map of ``method``. The ground truth only scores.
+
+    Returns
+    -------
+    dict
+        ``reached``, ``collision``, ``success``, ``time_s``, ``distance_m``,
+        ``steps``, the navigator's ``stats`` and the ``trajectory`` array.
+    """
+    import copy
+
+    from .. import planner
+
+    mapper = copy.deepcopy(mapper)
+    spec = mapper.spec
+    world.reset(start=start)
+    cfg = planner.NavigatorConfig(planner=plan_config(seed, preset.plan_robot_radius))
+    nav = planner.GoalNavigator(spec, cfg, footprint=world.robot_footprint)
+    outline = footprint_outline(world)
+    limits = (float(world.config.max_linear_speed), float(world.config.max_angular_speed))
+    tol = planner.FollowerConfig().goal_tolerance
+    traj = [tuple(float(v) for v in world.pose())]
+    collision, reached = False, False
+    n_steps = math.ceil(preset.max_drive_s / preset.control_dt)
+    step = 0
+    for step in range(n_steps):
+        pose = world.pose()
+        if math.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= tol:
+            reached = True
+            break
+        scan = world.sonar()
+        mapper.add_scan(scan)
+        if step % preset.stereo_every == 0:
+            mapper.add_stereo(world.stereo())
+        mapper.add_footprint(pose, outline)
+        grid = mapper.planning_map(CLOSED_LOOP_MAPS[method])
+        v, omega = nav.command(pose, grid, goal, speed_limits=limits, scan=scan)
+        world.step(float(v), float(omega), duration=preset.control_dt)
+        collision = collision or bool(world.collided())
+        traj.append(tuple(float(v) for v in world.pose()))
+    t = np.asarray(traj)
+    return {
+        "reached": reached, "collision": collision, "success": reached and not collision,
+        "time_s": float(step * preset.control_dt),
+        "distance_m": float(np.hypot(*np.diff(t[:, :2], axis=0).T).sum()) if len(t) > 1 else 0.0,
+        "steps": int(step), "stats": dict(nav.stats), "trajectory": t,
+    }
 
 
 def _f(v) -> float:

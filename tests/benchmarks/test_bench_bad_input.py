@@ -263,7 +263,8 @@ def _task(scene, seed, preset="tiny"):
                        collision=False, mean_ignorance=None, status="reached")
             rows.append(row)
     return {"version": BENCH_VERSION,
-            "task": {"scene": scene, "seed": seed, "preset": preset, "no_echo": "free"},
+            "task": {"scene": scene, "seed": seed, "preset": preset,
+                     "no_echo": get_preset(preset).no_echo},
             "rows": rows, "info": {"n_scans": 10 + scene}}
 
 
@@ -373,7 +374,7 @@ BAD_TASKS = [
     (_task_dir, "cannot read task file"),
     (_edit_task(T0, lambda d: _set(d, ["rows"], "x")), "'rows' a string, not a list"),
     (_edit_task(T0, lambda d: _set(d, ["task", "preset"], "fast")), "preset 'fast'"),
-    (_edit_task(T0, lambda d: _set(d, ["task", "no_echo"], "skip")), "no_echo 'skip'"),
+    (_edit_task(T0, lambda d: _set(d, ["task", "no_echo"], "free")), "no_echo 'free'"),
     (_edit_task(T0, lambda d: _set(d, ["version"], BENCH_VERSION + 1)), "version"),
     (_edit_task(T0, lambda d: _set(d, ["version"], True)), "version"),
     (_edit_task(T0, lambda d: _set(d, ["task", "scene"], 1)), "whose file is"),

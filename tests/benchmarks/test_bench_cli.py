@@ -16,7 +16,7 @@ from sonarsift.cli import build_parser
 from sonarsift.experiment.survey import map_for_planning
 from sonarsift.experiment.sweep import BENCH_VERSION, summarize
 
-SUBCOMMANDS = ("reproduce", "bench", "perf", "record", "map")
+SUBCOMMANDS = ("reproduce", "bench", "perf", "record", "map", "compare")
 
 
 @pytest.mark.parametrize("sub", SUBCOMMANDS)
@@ -235,3 +235,11 @@ def test_parser_builds_without_heavy_imports():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
     assert build_parser().prog == "sonarsift"
+
+
+def test_preset_choices_match_the_presets():
+    # The parser lists them without importing numpy; they must not drift apart.
+    from sonarsift.cli import PRESET_NAMES
+    from sonarsift.experiment.survey import PRESETS
+
+    assert sorted(PRESET_NAMES) == sorted(PRESETS)

@@ -82,8 +82,8 @@ def test_ds_fused_map_beats_sonar_only_on_brier(fast_run):
 @pytest.mark.xfail(strict=True, reason=(
     "measured, not loosened: the paper's Bayes rule (eqs. 4-5, rule 1; T_o = 0.9) sets P = 1 "
     "wherever either grid passes T_o and stretches [1/2, T_o] towards 1, so the fused Bayes map "
-    "is over-confident: Brier 0.265 fused vs 0.253 sonar-only on the office, fast preset "
-    "(5 cm grid, seed 0; cross-entropy 2.6 vs 0.8 nats)"))
+    "is over-confident and scores a worse Brier than sonar alone on the office (fast preset, "
+    "seed 0; `sonarsift reproduce` prints both in report.md)"))
 def test_bayes_fused_map_beats_sonar_only_on_brier(fast_run):
     _, m = fast_run
     assert m["maps"]["bayes_fused"]["brier"] < m["maps"]["bayes_sonar"]["brier"]

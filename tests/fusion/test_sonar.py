@@ -1,5 +1,6 @@
 """Sonar inverse model (eqs. (1)-(3), corrected): geometry, check values, edge cases."""
 
+import dataclasses
 import math
 import os
 import shutil
@@ -106,20 +107,22 @@ def test_invalid_and_degenerate_readings():
 
 
 def test_no_echo_free_and_skip():
-    ev = sonar_evidence(MODEL, POSE, float("nan"), True, SPEC)  # range unused on no echo
+    free = dataclasses.replace(MODEL, no_echo="free")
+    ev = sonar_evidence(free, POSE, float("nan"), True, SPEC)  # range unused on no echo
     po, pe = ev.dense(SPEC)
     delta, _ = geometry(POSE)
     assert po.max() == 0
-    assert 0 < pe.max() <= MODEL.no_echo_weight + 1e-7
-    assert pe[delta > MODEL.max_range + 1e-9].max(initial=0) == 0
+    assert 0 < pe.max() <= free.no_echo_weight + 1e-7
+    assert pe[delta > free.max_range + 1e-9].max(initial=0) == 0
     # Reaches out towards R_max: something touched beyond 3.5 m (grid edge at ~4 m).
     assert (pe[delta > 3.5] > 0).any()
     # r >= R_max without the flag counts as no echo too.
-    po2, pe2 = sonar_evidence(MODEL, POSE, 5.0, False, SPEC).dense(SPEC)
+    po2, pe2 = sonar_evidence(free, POSE, 5.0, False, SPEC).dense(SPEC)
     np.testing.assert_array_equal(pe2, pe)
     assert po2.max() == 0
-    skip = SonarModel(no_echo="skip")
-    assert sonar_evidence(skip, POSE, 5.0, True, SPEC).phi_o.size == 0
+    # "skip", the default, ignores the reading.
+    assert SonarModel().no_echo == "skip"
+    assert sonar_evidence(MODEL, POSE, 5.0, True, SPEC).phi_o.size == 0
 
 
 def test_epsilon_clamped_to_one_cell():

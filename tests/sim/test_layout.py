@@ -2,11 +2,13 @@
 
 Geometry is checked independently of ``sim.layout``'s own raster: obstacles are rasterized
 here from the compiled model's geoms (``geom_type``, ``geom_size``, ``geom_pos``,
-``geom_xmat``), dilated by the robot radius with a disk, and the free space is labelled.
+``geom_xmat``), dilated with a disk by the robot's circumscribed radius (the disc it sweeps
+turning in place), and the free space is labelled.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import itertools
 import math
@@ -14,6 +16,7 @@ from pathlib import Path
 
 # isort: off
 # sim first: it picks the headless GL backend (MUJOCO_GL) before mujoco is imported.
+from sonarsift.sim import WorldConfig, make_world, robot_geometry
 from sonarsift.sim import layout as L
 
 import mujoco
@@ -26,8 +29,9 @@ ASSETS = Path(__file__).resolve().parents[2] / "assets"
 OFFICE = ASSETS / "office.xml"
 SEEDS = range(20)
 RES = 0.05
-ROBOT_R = 0.25
-BAND = (0.15, 0.25)
+ROBOT_R = robot_geometry().circumscribed_radius
+_CFG = WorldConfig()
+BAND = (_CFG.sonar_height - _CFG.truth_band, _CFG.sonar_height + _CFG.truth_band)
 
 
 def _model(xml: str | None = None) -> mujoco.MjModel:
@@ -97,8 +101,9 @@ def _check_scene(m: mujoco.MjModel) -> None:
     for x, y in [*route, start[:2], goal]:
         r, c = _cell(x, y)
         assert lab[r, c] == 1, f"waypoint ({x}, {y}) is not in robot-passable free space"
-        # 0.4 m clearance, less one cell for the raster.
-        assert dist[r, c] >= 0.4 - RES, f"waypoint ({x}, {y}) only {dist[r, c]:.2f} m clear"
+        # The turning clearance, less one cell for the raster.
+        assert dist[r, c] >= L.ROUTE_CLEARANCE - RES, \
+            f"waypoint ({x}, {y}) only {dist[r, c]:.2f} m clear"
     for (x0, y0), (x1, y1) in itertools.pairwise(route):
         t = np.linspace(0.0, 1.0, max(2, int(math.hypot(x1 - x0, y1 - y0) / (RES / 2))))
         rr = np.floor((y0 + t * (y1 - y0)) / RES).astype(int)
@@ -290,14 +295,22 @@ def test_random_office_other_sizes(size):
         _check_scene(m)
 
 
-def test_generator_raster_agrees_with_mujoco():
-    # sim.layout.rasterize (used for the generator's self-check) against this file's raster.
+def test_generator_raster_is_the_ground_truth():
+    # The generators check their layouts on World.ground_truth's raster (one rasterizer):
+    # the layout's boxes and the compiled MJCF geoms give the same cells. Every cell whose
+    # centre this file's raster puts inside a geom overlaps it, so it is marked too.
     for lay in (L.office_layout(), L.generate_layout(5), L.generate_layout(2)):
+        ours = L.rasterize(lay, RES)
+        scene = "office" if lay.seed is None else "random"
+        with make_world(scene, seed=lay.seed) as w:
+            truth, spec = w.ground_truth(RES)
+        assert spec.origin == (0.0, 0.0)
+        np.testing.assert_array_equal(ours, truth)
         m = _model(L.layout_to_mjcf(lay))
         d = mujoco.MjData(m)
         mujoco.mj_forward(m, d)
-        ours, _, _ = _raster(m, d)
-        np.testing.assert_array_equal(L.rasterize(lay, RES), ours)
+        centre, _, _ = _raster(m, d)
+        assert not np.any(centre & ~ours)
 
 
 def test_bad_input():
@@ -307,6 +320,32 @@ def test_bad_input():
         L.generate_layout("1")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="resolution"):
         L.rasterize(L.office_layout(), 0.0)
+    with pytest.raises(ValueError, match="start"):
+        dataclasses.replace(L.office_layout(), start=(11.0, 1.0, 0.0))
+    with pytest.raises(ValueError, match="goal"):
+        dataclasses.replace(L.office_layout(), goal=(5.0, -1.0))
+
+
+def test_check_layout_sees_a_blocked_corridor_and_a_narrow_door():
+    lay = L.office_layout()
+    assert L.check_layout(lay) == []
+    # A wall across the corridor between office B's door (x 4.5-5.5) and office C's
+    # (7.2-8.2): lab A, office B and lab D on one side, offices C and E on the other.
+    wall = L.Box("wall_block", 6.4, 4.0, 0.05, 0.8, 2.0, 0.0, "brick")
+    problems = L.check_layout(dataclasses.replace(lay, boxes=(*lay.boxes, wall)))
+    assert any("2 regions" in p for p in problems), problems
+    assert any(p.startswith("goal") for p in problems), problems
+    narrow = robot_geometry().passage_width(L.CHECK_RESOLUTION) - 0.01
+    doors = (lay.doors[0]._replace(width=narrow), *lay.doors[1:])
+    problems = L.check_layout(dataclasses.replace(lay, doors=doors))
+    assert problems == [f"{lay.doors[0].name} is {narrow:.3f} m wide (needs {narrow + 0.01:.3f})"]
+
+
+def test_a_layout_without_survey_route_writes_none():
+    lay = dataclasses.replace(L.office_layout(), route=())
+    m = _model(L.layout_to_mjcf(lay))
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "survey_route") < 0
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "start") >= 0
 
 
 # --------------------------------------------------------------------------- textures

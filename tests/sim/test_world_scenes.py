@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 from scipy import ndimage
-from sonarsift.sim import make_world
+from sonarsift.sim import SCENE_FAMILIES, make_world, robot_geometry
 
-#: Radius of the disk the robot (about 0.45 m across) sweeps when it turns in place, metres.
-ROBOT_RADIUS = 0.25
+#: Radius of the disk the robot sweeps when it turns in place, metres.
+ROBOT_RADIUS = robot_geometry().circumscribed_radius
 
 OBJ = mujoco.mjtObj
 NAMED = [
@@ -82,6 +82,16 @@ def test_twenty_random_layouts_drive_and_are_connected():
     for seed in range(20):
         with make_world("random", seed=seed) as w:
             assert w.scene_name == f"random:{seed}"
+            assert_all_named(w.model)
+            assert_free_space_connected(w)
+            drive_randomly(w, 1000, seed=seed)
+
+
+@pytest.mark.parametrize("family", [f for f in SCENE_FAMILIES if f != "random"])
+def test_every_family_drives_and_is_connected(family):
+    for seed in range(2):
+        with make_world(family, seed=seed) as w:
+            assert w.scene_name == f"{family}:{seed}"
             assert_all_named(w.model)
             assert_free_space_connected(w)
             drive_randomly(w, 1000, seed=seed)

@@ -84,7 +84,7 @@ class ExploreConfig:
     blacklist_radius : float, default 0.5
         Frontier cells within this distance (m) of a blacklisted target are
         ignored.
-    blacklist_resets : int, default 3
+    blacklist_resets : int, default 10
         When only blacklisted frontiers are left, the blacklist is cleared and
         they are tried again, at most this many times, before exploration ends.
     """
@@ -100,7 +100,7 @@ class ExploreConfig:
     progress: float = 0.2
     stuck_steps: int = 8
     blacklist_radius: float = 0.5
-    blacklist_resets: int = 3
+    blacklist_resets: int = 10
 
     def __post_init__(self) -> None:
         for name in ("robot_radius", "reach_distance", "progress", "blacklist_radius"):
@@ -215,6 +215,7 @@ class FrontierExplorer:
         self._since_plan = 0
         self._vetoes = 0
         self._resets = 0
+        self._boxed_in = 0
         cfg = self.config
         self._min_frontier = (2.0 * cfg.robot_radius if cfg.min_frontier is None
                               else cfg.min_frontier)
@@ -328,6 +329,14 @@ class FrontierExplorer:
             if path is not None and len(path) >= 2:
                 found = (target, shortcut(np.asarray(path, dtype=np.float64), fld))
                 break
+        if found is None and not any(self._start_free(fld, start) for fld in fields):
+            # The map closes in on the robot (blur around where it stands): no
+            # plan can start here. Turn in place and look again, a bounded
+            # number of times, rather than call the exploration finished.
+            self._boxed_in += 1
+            if self._boxed_in <= cfg.stuck_steps:
+                self._follower, self.path = None, None
+                return
         if found is None:
             if (self._blacklist or self._ignored.any()) and self._resets < cfg.blacklist_resets:
                 # Only blacklisted frontiers are left: the map has changed since
@@ -340,6 +349,7 @@ class FrontierExplorer:
             self.done = True
             self._follower, self.path, self._target = None, None, None
             return
+        self._boxed_in = 0
         (tx, ty, cluster), path = found
         if self._target is None or self._target.xy != (tx, ty):
             self._target = _Target((tx, ty), math.hypot(tx - start[0], ty - start[1]),
@@ -357,6 +367,10 @@ class FrontierExplorer:
         if tight is not None and tight < self.config.robot_radius:
             yield PotentialField(plan_map, self.spec,
                                  dataclasses.replace(self._field_cfg, robot_radius=tight))
+
+    def _start_free(self, fld: PotentialField, start) -> bool:
+        r0, c0 = (int(v) for v in self.spec.world_to_cell(*start, check=False))
+        return bool(self.spec.in_bounds(r0, c0) and fld.free[r0, c0])
 
     def _approach_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
         """Return the reachable cell nearest (straight line) to any unreachable frontier."""

@@ -45,6 +45,7 @@ from scipy import ndimage
 from .. import fusion
 from ..fusion import GridSpec, Landmarks, SonarScan
 from . import _gl
+from .scene import SCENE_FAMILIES
 from .world import World, WorldConfig, make_world
 
 __all__ = ["OfficeNavEnv"]
@@ -319,7 +320,7 @@ class OfficeNavEnv(gym.Env):
 
     | Argument              | Default    | Meaning                                          |
     |-----------------------|------------|--------------------------------------------------|
-    | ``scene``             | "office"   | "office", "random" (new layout each reset), path |
+    | ``scene``             | "office"   | "office", a family (new layout each reset), path |
     | ``fusion``            | "bayes"    | map observed and planned on: "bayes" or "ds"     |
     | ``use_sift``          | True       | SIFT stereo landmarks into both maps             |
     | ``stereo_every``      | 1          | a stereo frame every k ≥ 1 steps (with SIFT)     |
@@ -380,7 +381,8 @@ class OfficeNavEnv(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         if not isinstance(scene, str) and not hasattr(scene, "__fspath__"):
-            raise ValueError(f"scene must be 'office', 'random' or an MJCF path, got {scene!r}")
+            raise ValueError(f"scene must be 'office', a scene family "
+                             f"({', '.join(SCENE_FAMILIES)}) or an MJCF path, got {scene!r}")
         if fusion not in _FUSION:
             raise ValueError(f"fusion must be 'bayes' or 'ds', got {fusion!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -743,11 +745,12 @@ class OfficeNavEnv(gym.Env):
         random scene) is not installed here: :meth:`reset` does that once the
         episode's start has been placed in it.
         """
-        if self._world is not None and self._scene != "random":
+        generated = isinstance(self._scene, str) and self._scene in SCENE_FAMILIES
+        if self._world is not None and not generated:
             assert self._grid is not None
             return self._world, self._grid
         world = make_world(self._scene, seed=world_seed, config=self._config)
-        if self._grid is not None and self._scene != "random":
+        if self._grid is not None and not generated:
             return world, self._grid
         truth, spec = world.ground_truth(resolution=self._res)
         truth = np.asarray(truth, dtype=bool)

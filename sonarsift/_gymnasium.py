@@ -20,6 +20,10 @@ MAX_EPISODE_STEPS = 500
 ENV_IDS = {
     "sonarsift/OfficeNav-v0": "office",
     "sonarsift/RandomOfficeNav-v0": "random",
+    "sonarsift/CorridorNav-v0": "corridor",
+    "sonarsift/ClutterNav-v0": "clutter",
+    "sonarsift/MazeNav-v0": "maze",
+    "sonarsift/RoomsNav-v0": "rooms",
 }
 
 

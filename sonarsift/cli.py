@@ -80,8 +80,17 @@ def _stereo(text: str) -> tuple[str, str] | bool:
 
 
 #: The presets' names, kept in sync with sonarsift.experiment.survey.PRESETS
-#: (tested) without importing numpy for --help.
+#: (tested) without importing numpy for --help; so are the survey modes and the
+#: scene generators (sonarsift.sim.SCENE_FAMILIES).
 PRESET_NAMES = ("fast", "full", "tiny")
+SURVEY_MODES = ("auto", "route", "explore")
+FAMILIES = ("random", "corridor", "clutter", "maze", "rooms")
+
+_SURVEY_HELP = (
+    "how the survey drives: route (the scene's own survey route), explore (frontier "
+    "exploration with the robot's own sensors and map), auto (route where the scene ships "
+    "one, else explore) (default: auto)"
+)
 
 
 _NO_ECHO_HELP = (
@@ -119,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "tests (default: fast)")
     r.add_argument("--no-echo", choices=("skip", "free"), default="skip",
                    help=_NO_ECHO_HELP)
+    r.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
     r.add_argument("--out", default="sonarsift-out", help="output folder (default: sonarsift-out)")
     r.set_defaults(func=_cmd_reproduce)
 
@@ -138,6 +148,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--preset", choices=PRESET_NAMES, default="fast", help="(default: fast)")
     b.add_argument("--no-echo", choices=("skip", "free"), default="skip",
                    help=_NO_ECHO_HELP)
+    b.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
+    b.add_argument("--family", choices=FAMILIES, default="random",
+                   help="scene generator: random offices, or a scene family (corridor with "
+                        "offices, cluttered open plan, maze, rooms with narrow doors); the "
+                        "layout seed is the scene index (default: random)")
     b.add_argument("--out", default="sonarsift-bench", help="results folder "
                                                             "(default: sonarsift-bench)")
     b.add_argument("--baseline", default=None, metavar="BASE",
@@ -183,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--preset", choices=PRESET_NAMES, default="fast")
     rec.add_argument("--no-echo", choices=("skip", "free"), default="skip",
                    help=_NO_ECHO_HELP)
+    rec.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
     rec.add_argument("--images", action="store_true", help="also store the stereo images")
     rec.add_argument("--format", choices=("npz", "rosbag2"), default="npz",
                      help="npz: the project's recording (fusion.save_recording); rosbag2: a ROS 2 "
@@ -223,7 +239,7 @@ def _cmd_reproduce(a) -> int:
     from .experiment.reproduce import reproduce
 
     metrics = reproduce(a.out, scene=a.scene, start=a.start, goal=a.goal, seed=a.seed,
-                        preset=a.preset, no_echo=a.no_echo)
+                        preset=a.preset, no_echo=a.no_echo, survey=a.survey)
     run = metrics["run"]
     brier = {k: v["brier"] for k, v in metrics["maps"].items()}
     print(f"wrote {a.out}/report.md, metrics.json and figures ({run['wall_total_s']:.1f} s; "
@@ -237,7 +253,8 @@ def _cmd_bench(a) -> int:
     if a.baseline is not None or any(getattr(a, k) is not None for k in _COMPARE_OPTIONS):
         return _bench_then_compare(a)
     res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers, backend=a.backend,
-                address=a.address, preset=a.preset, no_echo=a.no_echo)
+                address=a.address, preset=a.preset, no_echo=a.no_echo, family=a.family,
+                survey=a.survey)
     print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
           f"{res['n_skipped']} already done)")
     return 0
@@ -313,7 +330,8 @@ def _bench_then_compare(a) -> int:
         cmp.check_task_lists(base["tasks"], [(i, j) for i in range(a.scenes)
                                              for j in range(a.seeds)], (a.baseline, a.out))
         res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers,
-                    backend=a.backend, address=a.address, preset=a.preset, no_echo=a.no_echo)
+                    backend=a.backend, address=a.address, preset=a.preset, no_echo=a.no_echo,
+                    family=a.family, survey=a.survey)
     except (ValueError, OSError, RuntimeError, MemoryError) as exc:
         return _compare_error(exc)
     print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
@@ -341,7 +359,7 @@ def _cmd_record(a) -> int:
     if a.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {a.seed}")
     res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
-                 images=a.images, no_echo=a.no_echo, format=a.format)
+                 images=a.images, no_echo=a.no_echo, format=a.format, survey=a.survey)
     print(f"wrote {res['path']} ({res['n_scans']} scans, {res['n_frames']} stereo frames)")
     return 0
 

@@ -112,13 +112,17 @@ METRIC_INFO: dict[str, MetricInfo] = {
     "length_ratio": MetricInfo(higher_is_better=False),
     "min_clearance_m": MetricInfo(higher_is_better=True),
     "planning_time_s": MetricInfo(higher_is_better=False),
+    "unknown_share": MetricInfo(higher_is_better=False),
+    "closed_success": MetricInfo(higher_is_better=True, binary=True),
+    "closed_collision": MetricInfo(higher_is_better=False, binary=True),
+    "closed_time_s": MetricInfo(higher_is_better=False),
 }
 
 #: Compared when ``--metric`` is not given: the map metrics and the yes/no
 #: outcomes. Path shape (length, clearance) is only meaningful next to success,
 #: and planning time depends on the machine, so those are compared on request.
 DEFAULT_METRICS = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied",
-                   "coverage", "success", "collision")
+                   "coverage", "success", "collision", "closed_success", "closed_collision")
 
 VERDICTS = ("better", "worse", "no change")
 

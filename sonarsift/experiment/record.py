@@ -26,7 +26,7 @@ RECORD_FORMATS = ("npz", "rosbag2")
 
 def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
            preset: str = "fast", images: bool = False, progress: bool = True,
-           no_echo: str = "free", format: str = "npz") -> dict:
+           no_echo: str | None = None, format: str = "npz", survey: str | None = None) -> dict:
     """Drive the survey and save it to ``out`` (an ``.npz``).
 
     With ``format="rosbag2"``, ``out`` is a ROS 2 bag folder to create instead
@@ -47,7 +47,7 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
     from .report import check_writable
     from .survey import get_preset, make_survey_world, run_survey
 
-    pre = get_preset(preset, no_echo=no_echo)
+    pre = get_preset(preset, no_echo=no_echo, survey=survey)
     out = os.fspath(out)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
@@ -57,7 +57,7 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
         from .bag import record_bag
 
         return record_bag(out, scene=scene, start=start, seed=seed, preset=preset,
-                          progress=progress, no_echo=no_echo)
+                          progress=progress, no_echo=no_echo, survey=survey)
     if os.path.isdir(out):
         raise ValueError(f"recording path {out!r} is a folder; give a file name such as run.npz")
     check_writable(os.path.dirname(os.path.abspath(out)))

@@ -36,7 +36,8 @@ def reproduce(
     seed: int = 0,
     preset: str = "fast",
     progress: bool = True,
-    no_echo: str = "free",
+    no_echo: str | None = None,
+    survey: str | None = None,
 ) -> dict:
     """Run the experiment and write every output into ``out``.
 
@@ -57,8 +58,12 @@ def reproduce(
         (and the layout of ``scene="random"``).
     preset : {"fast", "full", "tiny"}
         See :data:`benchmarks.survey.PRESETS`.
-    no_echo : {"free", "skip"}
-        The sonar model's no-echo rule (``fusion.SonarModel.no_echo``).
+    no_echo : {"skip", "free"}, optional
+        The sonar model's no-echo rule (``fusion.SonarModel.no_echo``); the
+        preset's by default.
+    survey : {"auto", "route", "explore"}, optional
+        How the survey drives; the preset's by default (``auto``: the scene's
+        own route where it ships one, else exploration).
 
     Returns
     -------
@@ -80,7 +85,7 @@ def reproduce(
         survey_metrics,
     )
 
-    pre = get_preset(preset, no_echo=no_echo)
+    pre = get_preset(preset, no_echo=no_echo, survey=survey)
     t0 = time.perf_counter()
     # Build the world first: an unknown scene or a bad start fails before anything is written.
     world = make_survey_world(scene, seed=seed, start=start, preset=pre)

@@ -28,6 +28,7 @@ __all__ = [
     "PLAN_ROBOT_RADIUS",
     "PRESETS",
     "SENSORS",
+    "SURVEY_MODES",
     "TRUTH_ROBOT_RADIUS",
     "DriveResult",
     "Preset",
@@ -71,6 +72,12 @@ PLAN_ROBOT_RADIUS = 0.2
 TRUTH_ROBOT_RADIUS = 0.25
 
 
+#: How a survey drives: "route" follows the scene's own route, "explore"
+#: explores with the robot's own sensors and map, "auto" explores where the
+#: scene ships no route.
+SURVEY_MODES = ("auto", "route", "explore")
+
+
 @dataclass(frozen=True)
 class Preset:
     """Settings trading fidelity for speed.
@@ -108,6 +115,8 @@ class Preset:
         clears the cone out to R_max at reduced weight, which erases walls
         whose echoes are lost to specular reflection
         (``python -m sonarsift.benchmarks.study_no_echo``, docs/benchmarks.md).
+    survey : {"auto", "route", "explore"}
+        How the survey drives (:data:`SURVEY_MODES`).
     """
 
     name: str
@@ -123,8 +132,12 @@ class Preset:
     noise: bool = True
     plan_robot_radius: float = PLAN_ROBOT_RADIUS
     no_echo: str = "skip"
+    survey: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.survey not in SURVEY_MODES:
+            raise ValueError(f"survey mode must be one of {', '.join(SURVEY_MODES)}, "
+                             f"got {self.survey!r}")
         if self.no_echo not in ("free", "skip"):
             raise ValueError(f"no-echo rule must be 'free' or 'skip', got {self.no_echo!r}")
         if not self.resolution > 0:
@@ -162,16 +175,18 @@ PRESETS: dict[str, Preset] = {
 }
 
 
-def get_preset(name: str, *, no_echo: str | None = None) -> Preset:
+def get_preset(name: str, *, no_echo: str | None = None, survey: str | None = None) -> Preset:
     """Return the preset called ``name`` (``ValueError`` naming the choices otherwise).
 
-    ``no_echo`` overrides the preset's no-echo rule (``"free"`` or ``"skip"``).
+    ``no_echo`` overrides the preset's no-echo rule (``"skip"`` or ``"free"``)
+    and ``survey`` its survey mode (:data:`SURVEY_MODES`).
     """
     try:
         pre = PRESETS[name]
     except KeyError:
         raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}") from None
-    return pre if no_echo is None else dataclasses.replace(pre, no_echo=no_echo)
+    changes = {k: v for k, v in (("no_echo", no_echo), ("survey", survey)) if v is not None}
+    return dataclasses.replace(pre, **changes) if changes else pre
 
 
 def _world_config(preset: Preset):
@@ -220,7 +235,8 @@ def make_survey_world(
     from .. import sim
 
     config = _world_config(preset)
-    world_seed = layout_seed if (scene == "random" and layout_seed is not None) else seed
+    generated = isinstance(scene, str) and scene in sim.SCENE_FAMILIES
+    world_seed = layout_seed if (generated and layout_seed is not None) else seed
     world = sim.make_world(scene, seed=world_seed, start=start, config=config)
     # The layout comes from layout_seed; the sensor noise always from this run's seed.
     world.seed(seed)
@@ -433,20 +449,27 @@ def explore_budget(spec, preset: Preset) -> float:
 #: counts a cell as unknown: below it, the evidence in the cell outweighs a
 #: tenth of the belief, which one sonar echo or free sweep exceeds.
 UNKNOWN_IGNORANCE = 0.9
+#: A cell whose BetP(o) lies this close to ½ is undecided, whatever its
+#: ignorance: weak, conflicting evidence (the far end of a long sonar cone)
+#: has not told free from occupied yet, so it is worth a closer look.
+UNDECIDED_BAND = 0.04
 
 
 def steering_map(mapper) -> tuple[np.ndarray, np.ndarray]:
     """Return the live map an exploring survey steers by and its unknown cells.
 
-    The fused Dempster-Shafer BetP(o) and the cells whose ignorance m(Θ) is
-    still at least :data:`UNKNOWN_IGNORANCE`. Both methods receive the same
+    The fused Dempster-Shafer BetP(o), and as unknown the cells whose
+    ignorance m(Θ) is still at least :data:`UNKNOWN_IGNORANCE` or whose BetP
+    is within :data:`UNDECIDED_BAND` of ½. Both methods receive the same
     measurements whichever map steers; DS is the one that says how much is
     known in a cell, not only which way it leans.
     """
     from .. import fusion
 
     m, _ = mapper.ds_fused()
-    return fusion.pignistic(m), m[..., 2] >= UNKNOWN_IGNORANCE
+    betp = fusion.pignistic(m)
+    unknown = (m[..., 2] >= UNKNOWN_IGNORANCE) | (np.abs(betp - 0.5) <= UNDECIDED_BAND)
+    return betp, unknown
 
 
 def run_survey(
@@ -473,7 +496,7 @@ def run_survey(
     explore : bool, optional
         Explore with the robot's own sensors and map (frontier exploration,
         :class:`planner.FrontierExplorer`) instead of following a route;
-        default: explore when no route is given and the scene ships none.
+        default: as ``preset.survey`` says.
     keep_frames : bool
         Keep the stereo images in the recording.
     progress : bool
@@ -493,7 +516,8 @@ def run_survey(
     truth = np.asarray(truth, dtype=bool)
     start = tuple(float(v) for v in world.pose())
     if explore is None:
-        explore = route is None and world.survey_route() is None
+        explore = preset.survey == "explore" or (
+            preset.survey == "auto" and route is None and world.survey_route() is None)
     if not explore and route is None:
         route = survey_route(world, truth, spec, start[:2], preset)
     mapper = fusion.Mapper(
@@ -506,9 +530,13 @@ def run_survey(
         # No route: explore with the robot's own sensors and map (the ground
         # truth above only scores the survey afterwards).
         full, tight = explore_radii(world)
+        _, _, y_min, y_max = world.robot_footprint
+        # A frontier as wide as the robot is worth a look: a doorway seen at
+        # an angle, or half-blurred by the sonar, shows only part of its width.
         explorer = planner.FrontierExplorer(
             spec, planner.ExploreConfig(robot_radius=full,
-                                        tight_radius=tight + 0.5 * spec.resolution),
+                                        tight_radius=tight + 0.5 * spec.resolution,
+                                        min_frontier=float(y_max - y_min)),
             world.robot_footprint)
         follower = None
         budget_s = explore_budget(spec, preset)

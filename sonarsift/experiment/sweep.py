@@ -38,13 +38,16 @@ from .survey import METHODS, SENSORS, get_preset
 __all__ = ["BENCH_VERSION", "METRICS", "bench", "die_with_parent", "run_task", "summarize"]
 
 #: Version of the results-folder format; bump when rows change meaning.
-BENCH_VERSION = 1
+BENCH_VERSION = 2
 
 MAP_METRICS = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied",
                "coverage", "mean_ignorance", "mean_conflict")
 PLAN_METRICS = ("success", "plan_reached", "drive_reached", "collision", "length_m",
-                "length_ratio", "min_clearance_m", "planning_time_s", "status")
-METRICS = MAP_METRICS + PLAN_METRICS
+                "length_ratio", "min_clearance_m", "planning_time_s", "status",
+                "unknown_share")
+#: The closed-loop drive (fused rows only; None on the others).
+CLOSED_METRICS = ("closed_success", "closed_collision", "closed_time_s")
+METRICS = MAP_METRICS + PLAN_METRICS + CLOSED_METRICS
 #: Columns that depend on the machine's speed, not on the seeds.
 TIMING_COLUMNS = ("planning_time_s",)
 #: Metrics summarised with means, CIs and paired tests.
@@ -142,12 +145,21 @@ def run_task(task: dict) -> dict:
         ``task``, ``version``, ``rows`` (one dict per variant) and ``info``.
     """
     _init_worker()
-    from .survey import choose_goal, make_survey_world, plan_and_drive, run_survey, score_maps
+    from .survey import (
+        choose_goal,
+        drive_closed_loop,
+        make_survey_world,
+        plan_and_drive,
+        run_survey,
+        score_maps,
+    )
 
-    pre = get_preset(task["preset"], no_echo=task.get("no_echo", "free"))
+    pre = get_preset(task["preset"], no_echo=task.get("no_echo", "free"),
+                     survey=task.get("survey", "auto"))
     scene, seed = int(task["scene"]), int(task["seed"])
+    family = task.get("family", "random")
     t0 = time.perf_counter()
-    world = make_survey_world("random", seed=seed, layout_seed=scene, preset=pre)
+    world = make_survey_world(family, seed=seed, layout_seed=scene, preset=pre)
     with world:
         survey = run_survey(world, pre, progress=False)
         truth, spec, mapper = survey.truth, survey.spec, survey.mapper
@@ -160,7 +172,9 @@ def run_task(task: dict) -> dict:
         scores = score_maps(mapper, truth, maps)
         names = [f"{m}_{s}" for m in METHODS for s in SENSORS]
         paths = plan_and_drive(world, maps, names, spec, truth, survey.start, goal, pre,
-                               seed=seed)
+                               seed=seed, observed=mapper.observed("fused"))
+        closed = {m: drive_closed_loop(world, mapper, m, survey.start, goal, pre, seed=seed)
+                  for m in METHODS}
     rows = []
     for method in METHODS:
         for sensors in SENSORS:
@@ -170,9 +184,18 @@ def run_task(task: dict) -> dict:
                 row[m] = scores[key].get(m, float("nan"))
             for m in PLAN_METRICS:
                 row[m] = paths[key][m]
+            c = closed[method] if sensors == "fused" else None
+            row["closed_success"] = None if c is None else c["success"]
+            row["closed_collision"] = None if c is None else c["collision"]
+            row["closed_time_s"] = None if c is None else c["time_s"]
             rows.append(row)
+    from .survey import explore_radii, survey_metrics
+
     info = {"n_scans": survey.n_scans, "n_frames": survey.n_frames,
             "survey_reached_end": survey.reached, "survey_collision": survey.collided,
+            "survey": survey_metrics(survey, explore_radii(world)[1]),
+            "closed_loop": {m: {k: v for k, v in c.items() if k != "trajectory"}
+                            for m, c in closed.items()},
             "start": list(survey.start), "goal": list(goal),
             "wall_s": time.perf_counter() - t0}
     return {"version": BENCH_VERSION, "task": dict(task), "rows": rows, "info": info}
@@ -181,10 +204,10 @@ def run_task(task: dict) -> dict:
 # --- results folder -------------------------------------------------------
 
 
-def _settings(preset) -> dict:
+def _settings(preset, family: str = "random") -> dict:
     import dataclasses
 
-    return {"preset": dataclasses.asdict(preset), "scene": "random"}
+    return {"preset": dataclasses.asdict(preset), "scene": family}
 
 
 def _read_json(path: str, what: str):
@@ -563,9 +586,16 @@ def bench(
     address: str | None = None,
     preset: str = "fast",
     progress: bool = True,
-    no_echo: str = "free",
+    no_echo: str | None = None,
+    family: str = "random",
+    survey: str | None = None,
 ) -> dict:
     """Run (or resume) the sweep and write results, summary and plots into ``out``.
+
+    ``family`` is the scene generator (one of ``sim.SCENE_FAMILIES``:
+    ``"random"`` offices, ``"corridor"``, ...), layout seed = scene index;
+    ``no_echo`` and
+    ``survey`` override the preset's.
 
     Returns
     -------
@@ -594,11 +624,17 @@ def bench(
             import ray  # noqa: F401
         except ImportError:
             raise ValueError("--backend ray needs Ray: pip install 'sonarsift[ray]'") from None
-    pre = get_preset(preset, no_echo=no_echo)
-    settings = _settings(pre)
+    from .. import sim
+
+    if family not in sim.SCENE_FAMILIES:
+        raise ValueError(f"--family must be one of {', '.join(sim.SCENE_FAMILIES)}, "
+                         f"got {family!r}")
+    pre = get_preset(preset, no_echo=no_echo, survey=survey)
+    settings = _settings(pre, family)
     _open_results(out, settings)
     done = _load_done(out, settings["preset"])
-    all_tasks = [{"scene": i, "seed": j, "preset": pre.name, "no_echo": pre.no_echo}
+    all_tasks = [{"scene": i, "seed": j, "preset": pre.name, "no_echo": pre.no_echo,
+                  "survey": pre.survey, "family": family}
                  for i in range(scenes) for j in range(seeds)]
     todo = [t for t in all_tasks if task_name(t["scene"], t["seed"]) not in done]
     from .report import write_json

@@ -239,7 +239,10 @@ def test_parser_builds_without_heavy_imports():
 
 def test_preset_choices_match_the_presets():
     # The parser lists them without importing numpy; they must not drift apart.
-    from sonarsift.cli import PRESET_NAMES
-    from sonarsift.experiment.survey import PRESETS
+    from sonarsift import sim
+    from sonarsift.cli import FAMILIES, PRESET_NAMES, SURVEY_MODES
+    from sonarsift.experiment import survey
 
-    assert sorted(PRESET_NAMES) == sorted(PRESETS)
+    assert sorted(PRESET_NAMES) == sorted(survey.PRESETS)
+    assert SURVEY_MODES == survey.SURVEY_MODES
+    assert FAMILIES == sim.SCENE_FAMILIES

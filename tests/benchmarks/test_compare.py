@@ -26,9 +26,11 @@ SENSORS = ("sonar", "sift", "fused")
 
 def base_value(metric, scene, seed, method, sensors):
     """A deterministic, varied value per task and variant (no two differences tie by accident)."""
-    if metric in ("success", "plan_reached", "drive_reached"):
+    if metric.startswith("closed_") and sensors != "fused":
+        return None  # the closed-loop drive runs on the fused maps only
+    if metric in ("success", "plan_reached", "drive_reached", "closed_success"):
         return (scene + seed) % 2 == 0
-    if metric == "collision":
+    if metric in ("collision", "closed_collision"):
         return False
     if metric == "status":
         return "reached"

@@ -22,12 +22,12 @@ import pytest
 from _bench_helpers import snapshot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from sonarsift.fusion import types as fusion_types
 
 from sonarsift import fusion
 from sonarsift.experiment.record import mapper_kwargs_from_settings, spec_from_settings
 from sonarsift.experiment.survey import METHODS, SENSORS, get_preset
 from sonarsift.experiment.sweep import BENCH_VERSION, METRICS, summarize
+from sonarsift.fusion import types as fusion_types
 
 SPEC = {"origin": [-2.0, -2.0], "resolution": 0.1, "shape": [50, 60]}
 

@@ -11,9 +11,9 @@ import pytest
 from _bench_helpers import needs_world
 from rosbags.highlevel import AnyReader
 from scipy.spatial.transform import Rotation
-from sonarsift.benchmarks.bench_bag import bench, synthetic_drive
 
 from sonarsift import fusion
+from sonarsift.benchmarks.bench_bag import bench, synthetic_drive
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -10,8 +10,8 @@ import types
 import numpy as np
 import pytest
 from _bench_helpers import snapshot
-from sonarsift.benchmarks.perf import perf
 
+from sonarsift.benchmarks.perf import perf
 from sonarsift.cli import build_parser
 from sonarsift.experiment.survey import map_for_planning
 from sonarsift.experiment.sweep import BENCH_VERSION, summarize

@@ -18,9 +18,9 @@ import textwrap
 import gymnasium as gym
 import numpy as np
 import pytest
-from sonarsift.sim.vector import make_vector_env
 
 from sonarsift import sim
+from sonarsift.sim.vector import make_vector_env
 
 STEPS = 20
 

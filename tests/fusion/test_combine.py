@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from sonarsift.fusion import bayes_fuse, belief, ds_combine, pignistic, plausibility, threshold
 from sonarsift.fusion.combine import check_t_o
 

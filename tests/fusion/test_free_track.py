@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from sonarsift.fusion import CellEvidence, GridSpec, Mapper, SonarModel, SonarScan
 from sonarsift.fusion.bayes import certified_bound
 from sonarsift.fusion.mapper import footprint_cells

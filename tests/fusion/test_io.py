@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 import sonarsift.fusion.io as fio
 from sonarsift.fusion import (
     GridSpec,

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from sonarsift.fusion import map_metrics
 
 TRUTH = np.array([[True, False, False],

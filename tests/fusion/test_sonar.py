@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from sonarsift.fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, sonar_evidence
 from sonarsift.fusion.sonar import sonar_evidence_dense
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from sonarsift.fusion import BayesGrid, DSGrid, GridSpec, Mapper, types
 
 SPEC = GridSpec(origin=(-2.0, 1.0), resolution=0.25, shape=(8, 12))

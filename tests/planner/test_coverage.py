@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from planner_helpers import box, brute_clearance
+
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import coverage_waypoints
 

@@ -3,6 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from planner_helpers import box, brute_clearance
+
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import FieldConfig, PotentialField
 

@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse import lil_matrix
 from scipy.sparse.csgraph import dijkstra
+
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import FieldConfig, PotentialField, astar, astar_length, navigation_function
 

@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 from planner_helpers import ideal_sense, unicycle
+
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import (
     FieldConfig,

@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 from planner_helpers import brute_clearance
+
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import astar, path_metrics
 from sonarsift.planner.metrics import clearance, densify

@@ -4,6 +4,7 @@ import time
 import numpy as np
 import pytest
 from planner_helpers import box, brute_clearance
+
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import (
     FieldConfig,

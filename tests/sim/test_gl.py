@@ -11,9 +11,9 @@ import subprocess
 import sys
 
 import pytest
-from sonarsift.sim import _gl
 
 from sonarsift import sim
+from sonarsift.sim import _gl
 
 
 @pytest.fixture

@@ -7,10 +7,10 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from sonarsift.sim import RobotGeometry, WorldConfig, make_world, robot_geometry
-from sonarsift.sim._assets import asset_path
 
 from sonarsift import sim
+from sonarsift.sim import RobotGeometry, WorldConfig, make_world, robot_geometry
+from sonarsift.sim._assets import asset_path
 
 
 def _floats(s: str) -> np.ndarray:

@@ -8,10 +8,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from sonarsift.sim import WorldConfig, make_world
-from sonarsift.sim._assets import assets_dir
 
 from sonarsift import sim
+from sonarsift.sim import WorldConfig, make_world
+from sonarsift.sim._assets import assets_dir
 
 # ARIA's p3dx.p sonar table: x, y (mm, from the wheel-axle midpoint), heading (deg).
 ARIA_SONARS = np.array(

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 from scipy import ndimage
+
 from sonarsift.sim import SCENE_FAMILIES, make_world, robot_geometry
 
 #: Radius of the disk the robot sweeps when it turns in place, metres.

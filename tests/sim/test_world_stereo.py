@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from sonarsift.sim import GLUnavailableError, WorldConfig, make_world
 from sonarsift.sim._gl import check_gl
 

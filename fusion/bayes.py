@@ -24,6 +24,7 @@ __all__ = [
     "P_MAX",
     "P_MIN",
     "BayesGrid",
+    "EvidenceGrid",
     "certified_bound",
     "check_cells",
     "check_evidence",
@@ -241,7 +242,43 @@ def _bayes_certify_kernel(lo, obs, cert, index, lo_min, lo_max, shift):
     return n_new
 
 
-class BayesGrid:
+class EvidenceGrid:
+    """What the Bayes and Dempster-Shafer grids share: their bookkeeping and sparse updates.
+
+    A subclass keeps ``spec``, the ``_observed`` and ``_certified`` layers and
+    implements ``update_sequence(index, phi_o, phi_e)``.
+    """
+
+    spec: GridSpec
+    _observed: np.ndarray
+    _certified: np.ndarray
+
+    @property
+    def observed(self) -> np.ndarray:
+        """``(H, W)`` bool: cells that received any evidence, footprint included (a copy)."""
+        return self._observed.copy()
+
+    @property
+    def certified(self) -> np.ndarray:
+        """``(H, W)`` bool: cells certified free by :meth:`certify_free` (a copy)."""
+        return self._certified.copy()
+
+    def update_cells(self, ev: CellEvidence) -> None:
+        """Apply sparse evidence (e.g. a stereo frame's), validated first by :func:`check_evidence`.
+
+        Raises ``ValueError`` (grid unchanged) on indices off the grid or
+        repeated, or Φ outside [0, 1], NaN, or Φ_o + Φ_e > 1 + ``EVIDENCE_TOL``.
+        """
+        check_evidence(ev, self.spec)
+        if len(ev):
+            self.update_sequence(ev.index, ev.phi_o, ev.phi_e)
+
+    def update_sequence(self, index, phi_o, phi_e) -> int:  # pragma: no cover - abstract
+        """Apply evidence entries in order (each grid implements its rule)."""
+        raise NotImplementedError
+
+
+class BayesGrid(EvidenceGrid):
     """Occupancy grid of log-odds, float32, starting at P = ½ (l = 0).
 
     Each evidence updates l ← clamp(l + logit(P_s) − l0) with l0 = 0 and
@@ -300,26 +337,6 @@ class BayesGrid:
         self.log_odds = np.zeros(spec.shape, np.float32)
         self._observed = np.zeros(spec.shape, np.bool_)
         self._certified = np.zeros(spec.shape, np.bool_)
-
-    @property
-    def observed(self) -> np.ndarray:
-        """``(H, W)`` bool: cells that received any evidence, footprint included (a copy)."""
-        return self._observed.copy()
-
-    @property
-    def certified(self) -> np.ndarray:
-        """``(H, W)`` bool: cells certified free by :meth:`certify_free` (a copy)."""
-        return self._certified.copy()
-
-    def update_cells(self, ev: CellEvidence) -> None:
-        """Apply sparse evidence (e.g. a stereo frame's), validated first by :func:`check_evidence`.
-
-        Raises ``ValueError`` (grid unchanged) on indices off the grid or
-        repeated, or Φ outside [0, 1], NaN, or Φ_o + Φ_e > 1 + ``EVIDENCE_TOL``.
-        """
-        check_evidence(ev, self.spec)
-        if len(ev):
-            self.update_sequence(ev.index, ev.phi_o, ev.phi_e)
 
     def update_sequence(self, index, phi_o, phi_e) -> int:
         """Apply evidence entries one after another; a cell may appear several times.

@@ -12,9 +12,9 @@ import numpy as np
 from .bayes import (
     FOOTPRINT_ERROR,
     P_MAX,
+    EvidenceGrid,
     certified_bound,
     check_cells,
-    check_evidence,
     check_sequence,
     check_window,
     flat_view,
@@ -22,7 +22,7 @@ from .bayes import (
 from .combine import K_FLOOR, belief, pignistic, plausibility
 from .numba_cache import cached_njit
 from .sonar import SonarModel, apply_scan
-from .types import CellEvidence, GridSpec, SonarScan
+from .types import GridSpec, SonarScan
 
 __all__ = ["DSGrid"]
 
@@ -106,7 +106,7 @@ def _ds_certify_kernel(m, kk, obs, cert, index, fe, fu, cap):
     return n_new
 
 
-class DSGrid:
+class DSGrid(EvidenceGrid):
     """Dempster-Shafer grid over Θ = {o, e}, vacuous (0, 0, 1) at start.
 
     Each evidence (Φ_o, Φ_e) is a sensor mass S = (Φ_o, Φ_e, 1 − Φ_o − Φ_e)
@@ -184,26 +184,6 @@ class DSGrid:
         self.conflict = np.zeros(spec.shape, np.float32)
         self._observed = np.zeros(spec.shape, np.bool_)
         self._certified = np.zeros(spec.shape, np.bool_)
-
-    @property
-    def observed(self) -> np.ndarray:
-        """``(H, W)`` bool: cells that received any evidence, footprint included (a copy)."""
-        return self._observed.copy()
-
-    @property
-    def certified(self) -> np.ndarray:
-        """``(H, W)`` bool: cells certified free by :meth:`certify_free` (a copy)."""
-        return self._certified.copy()
-
-    def update_cells(self, ev: CellEvidence) -> None:
-        """Apply sparse evidence (e.g. a stereo frame's), validated first by ``check_evidence``.
-
-        Raises ``ValueError`` (grid unchanged) on indices off the grid or
-        repeated, or Φ outside [0, 1], NaN, or Φ_o + Φ_e > 1 + ``EVIDENCE_TOL``.
-        """
-        check_evidence(ev, self.spec)
-        if len(ev):
-            self.update_sequence(ev.index, ev.phi_o, ev.phi_e)
 
     def update_sequence(self, index, phi_o, phi_e) -> int:
         """Apply evidence entries one after another; a cell may appear several times.

@@ -42,7 +42,14 @@ from .freespace import clear_discs
 from .grid import astar, navigation_function
 from .guard import GuardConfig, SafetyGuard, echo_arc_points, occupied_points_near
 
-__all__ = ["ExploreConfig", "FrontierExplorer", "frontier_clusters", "frontier_mask"]
+__all__ = [
+    "ExploreConfig",
+    "FrontierExplorer",
+    "allowed_targets",
+    "approach_cell",
+    "frontier_clusters",
+    "frontier_mask",
+]
 
 _EIGHT = np.ones((3, 3), bool)
 
@@ -160,6 +167,37 @@ def frontier_clusters(frontier: np.ndarray, spec: GridSpec,
         if extent >= min_extent:
             out.append(np.column_stack([rr, cc]))
     return out
+
+
+def allowed_targets(xs, ys, start, *, near: float, blacklist, radius: float) -> np.ndarray:
+    """Return which candidate targets are allowed: far enough from start and blacklist.
+
+    A candidate must lie at least ``near`` from ``start`` (the robot is
+    already there) and more than ``radius`` from every blacklisted point.
+    """
+    keep = np.hypot(np.asarray(xs) - start[0], np.asarray(ys) - start[1]) >= near
+    for bx, by in blacklist:
+        keep &= np.hypot(xs - bx, ys - by) > radius
+    return keep
+
+
+def approach_cell(xs, ys, driven, clusters, spec: GridSpec, goal=None) -> tuple[int, int]:
+    """Pick the candidate cell from which to look at a frontier it cannot reach.
+
+    Minimises the straight-line gap to the nearest frontier cell plus the
+    distance ``driven`` to get there (plus, with ``goal``, that frontier
+    cell's distance to the goal). Returns the candidate's index and the index
+    of the cluster its frontier cell belongs to.
+    """
+    cells = np.concatenate(clusters)
+    fx, fy = spec.cell_to_world(cells[:, 0], cells[:, 1])
+    owner = np.repeat(np.arange(len(clusters)), [len(c) for c in clusters])
+    gap, j = cKDTree(np.column_stack([fx, fy])).query(np.column_stack([xs, ys]))
+    cost = gap + driven
+    if goal is not None:
+        cost = cost + np.hypot(fx[j] - goal[0], fy[j] - goal[1])
+    i = int(np.argmin(cost))
+    return i, int(owner[j[i]])
 
 
 @dataclass
@@ -384,18 +422,13 @@ class FrontierExplorer:
         dist = navigation_function(fld.free, spec, (r0, c0))
         rr, cc = np.nonzero(np.isfinite(dist))
         xs, ys = spec.cell_to_world(rr, cc)
-        keep = np.hypot(xs - start[0], ys - start[1]) >= cfg.reach_distance
-        for bx, by in self._blacklist:
-            keep &= np.hypot(xs - bx, ys - by) > cfg.blacklist_radius
+        keep = allowed_targets(xs, ys, start, near=cfg.reach_distance,
+                               blacklist=self._blacklist, radius=cfg.blacklist_radius)
         if not keep.any():
             return None
         xs, ys, d = xs[keep], ys[keep], dist[rr[keep], cc[keep]]
-        cells = np.concatenate(clusters)
-        fx, fy = spec.cell_to_world(cells[:, 0], cells[:, 1])
-        owner = np.repeat(np.arange(len(clusters)), [len(c) for c in clusters])
-        gap, j = cKDTree(np.column_stack([fx, fy])).query(np.column_stack([xs, ys]))
-        i = int(np.argmin(gap + d))  # close to a frontier, and not far to drive
-        return float(xs[i]), float(ys[i]), clusters[int(owner[j[i]])]
+        i, k = approach_cell(xs, ys, d, clusters, spec)
+        return float(xs[i]), float(ys[i]), clusters[k]
 
     def _nearest_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
         """Return the reachable, not blacklisted frontier cell nearest along the free space."""
@@ -411,9 +444,8 @@ class FrontierExplorer:
             if not ok.any():
                 continue
             xs, ys = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
-            keep = np.hypot(xs - start[0], ys - start[1]) >= cfg.reach_distance
-            for bx, by in self._blacklist:
-                keep &= np.hypot(xs - bx, ys - by) > cfg.blacklist_radius
+            keep = allowed_targets(xs, ys, start, near=cfg.reach_distance,
+                                   blacklist=self._blacklist, radius=cfg.blacklist_radius)
             if not keep.any():
                 continue
             i = int(np.argmin(np.where(keep, d[ok], np.inf)))

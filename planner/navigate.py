@@ -38,11 +38,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..fusion.types import GridSpec, SonarScan
 from .descent import PlannerConfig, plan, shortcut
-from .explore import frontier_clusters, frontier_mask
+from .explore import allowed_targets, approach_cell, frontier_clusters, frontier_mask
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, clearance_grid
@@ -397,18 +396,12 @@ class GoalNavigator:
         if not clusters or not keep.any():
             return None
         xs, ys, d = xs[keep], ys[keep], dist[rr[keep], cc[keep]]
-        cells = np.concatenate(clusters)
-        fx, fy = spec.cell_to_world(cells[:, 0], cells[:, 1])
-        gap, j = cKDTree(np.column_stack([fx, fy])).query(np.column_stack([xs, ys]))
-        cost = gap + d + np.hypot(fx[j] - gx, fy[j] - gy)
-        i = int(np.argmin(cost))
+        i, _ = approach_cell(xs, ys, d, clusters, spec, goal=(gx, gy))
         return float(xs[i]), float(ys[i])
 
     def _allowed(self, xs, ys, start) -> np.ndarray:
-        keep = np.hypot(xs - start[0], ys - start[1]) >= self.config.near
-        for bx, by in self._blacklist:
-            keep &= np.hypot(xs - bx, ys - by) > self.config.blacklist_radius
-        return keep
+        return allowed_targets(xs, ys, start, near=self.config.near, blacklist=self._blacklist,
+                               radius=self.config.blacklist_radius)
 
     def _track_frontier(self, pose) -> None:
         if self._frontier is None:

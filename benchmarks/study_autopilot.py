@@ -2,7 +2,8 @@
 
 Runs ``sim.PotentialFieldPolicy`` on ``sonarsift/OfficeNav-v0`` tasks drawn by
 ``reset(seed=k)``, k = 0 … n−1 (SIFT on, stereo every 3 steps, at most 500
-steps), for both fusion methods, with the full policy and with one part taken
+steps), on the office or scene families (``--scenes office corridor maze``),
+for both fusion methods, with the full policy and with one part taken
 out at a time:
 
 * ``full``: the default policy;
@@ -37,15 +38,16 @@ VARIANT_SWITCHES = {
 VARIANTS = tuple(VARIANT_SWITCHES)
 
 
-def _episode(job: tuple[str, str, int, float | None]) -> tuple[str, str, int, bool, bool]:
+def _episode(job: tuple) -> tuple:
     import gymnasium as gym
 
     from .. import sim
 
-    variant, fusion, seed, margin = job
+    variant, fusion, scene, seed, margin, use_sift = job
     kwargs = {} if margin is None else {"guard_margin": margin}
     kwargs.update(VARIANT_SWITCHES[variant])
-    env = gym.make("sonarsift/OfficeNav-v0", fusion=fusion, use_sift=True, stereo_every=3)
+    env = gym.make("sonarsift/OfficeNav-v0", scene=scene, fusion=fusion, use_sift=use_sift,
+                   stereo_every=3)
     try:
         policy = sim.PotentialFieldPolicy(env, **kwargs)
         obs, info = env.reset(seed=seed)
@@ -55,17 +57,20 @@ def _episode(job: tuple[str, str, int, float | None]) -> tuple[str, str, int, bo
                 break
     finally:
         env.close()
-    return variant, fusion, seed, bool(info["success"]), bool(info["collision"])
+    return variant, fusion, scene, seed, bool(info["success"]), bool(info["collision"])
 
 
 def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
-        guard_margin: float | None = None) -> list[dict]:
+        guard_margin: float | None = None, scenes=("office",),
+        use_sift: bool = True) -> list[dict]:
     """One row per (variant, fusion method); see the module docstring.
 
-    ``guard_margin`` overrides the policy's default margin (not for ``no_guard``).
+    ``guard_margin`` overrides the policy's default margin (not for ``no_guard``);
+    ``scenes`` are env scenes (``office`` or scene families: a new layout per
+    task), ``tasks`` tasks each.
     """
-    jobs = [(v, f, k, guard_margin) for v in variants for f in ("bayes", "ds")
-            for k in range(tasks)]
+    jobs = [(v, f, sc, k, guard_margin, use_sift) for v in variants for f in ("bayes", "ds")
+            for sc in scenes for k in range(tasks)]
     # Workers are started fresh (forkserver): a fork after rendering would
     # inherit GL state.
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"),
@@ -77,9 +82,9 @@ def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
             rs = [r for r in results if r[0] == v and r[1] == f]
             rows.append(dict(
                 variant=v, fusion=f, tasks=len(rs),
-                reached=sum(r[3] for r in rs), collided=sum(r[4] for r in rs),
-                timed_out=sum(not r[3] and not r[4] for r in rs),
-                failed_seeds=[r[2] for r in rs if not r[3]],
+                reached=sum(r[4] for r in rs), collided=sum(r[5] for r in rs),
+                timed_out=sum(not r[4] and not r[5] for r in rs),
+                failed_seeds=[f"{r[2]}:{r[3]}" for r in rs if not r[4]],
             ))
     return rows
 
@@ -91,9 +96,12 @@ if __name__ == "__main__":
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--guard-margin", type=float, default=None,
                     help="the sonar guard's margin, metres (default: the policy's)")
+    ap.add_argument("--scenes", nargs="+", default=["office"],
+                    help="env scenes: office and/or scene families (default: office)")
+    ap.add_argument("--no-sift", action="store_true", help="sonar only (no stereo)")
     a = ap.parse_args()
     print(f"{'variant':<12} {'fusion':<6} {'reached':>8} {'collided':>9} {'timed out':>10}  "
           "failed seeds")
-    for r in run(a.variants, a.tasks, a.workers, a.guard_margin):
+    for r in run(a.variants, a.tasks, a.workers, a.guard_margin, a.scenes, not a.no_sift):
         print(f"{r['variant']:<12} {r['fusion']:<6} {r['reached']:>5}/{r['tasks']:<2} "
               f"{r['collided']:>9} {r['timed_out']:>10}  {r['failed_seeds']}")

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from ..fusion import BayesGrid, DSGrid, GridSpec, SonarModel, SonarScan, ds_combine
-from ..fusion.sonar import _beam_bbox, apply_scan, sonar_evidence_dense
+from ..fusion.sonar import apply_scan, beam_bbox, sonar_evidence_dense
 from ._timing import main, median_time
 
 SPEC = GridSpec(origin=(-10.0, -10.0), resolution=0.05, shape=(400, 400))
@@ -56,7 +56,7 @@ def numpy_scan_update(scan: SonarScan, lo: np.ndarray, masses: np.ndarray, spec:
         pose, r, ne = scan.poses[n], scan.ranges[n], bool(scan.no_echo[n])
         if window:
             r_far = MODEL.max_range if ne else r + MODEL.epsilon_for(spec)
-            r0, r1, c0, c1 = _beam_bbox(pose[0], pose[1], pose[2], r_far, half, *spec.origin,
+            r0, r1, c0, c1 = beam_bbox(pose[0], pose[1], pose[2], r_far, half, *spec.origin,
                                         spec.resolution, *spec.shape)
             if r0 > r1:
                 continue

@@ -55,7 +55,7 @@ def run(quick: bool = False) -> list[dict]:
         t_scan = median_time(lambda: [world.sonar() for _ in range(20)], repeats, warmup=True) / 20
         results.append(
             dict(
-                what=f"one sonar scan, robot at rest ({len(world._ray_local) * 16} rays)",
+                what=f"one sonar scan, robot at rest ({len(world.ray_directions) * 16} rays)",
                 value=t_scan * 1e3,
                 unit="ms",
                 reference=None,
@@ -76,12 +76,9 @@ def run(quick: bool = False) -> list[dict]:
             return [world.stereo() for _ in range(frames)]
 
         t_pair = median_time(pairs, repeats, warmup=True) / frames
-        renderer, cam, opt = world._renderer, world._cams[0], world._scene_option
-
         def single():
             for _ in range(frames):
-                renderer.update_scene(d, camera=cam, scene_option=opt)
-                renderer.render()
+                world.render_camera(0)
 
         t_single = median_time(single, repeats, warmup=True) / frames
         results.append(

@@ -26,6 +26,7 @@ __all__ = [
     "BeamEvidence",
     "SonarModel",
     "apply_scan",
+    "beam_bbox",
     "cached_njit",
     "scan_evidence",
     "sonar_evidence",
@@ -180,7 +181,7 @@ class BeamEvidence:
 
 
 @cached_njit
-def _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols):
+def beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols):
     """Cell window ``(r0, r1, c0, c1)`` (inclusive) covering the sector, clipped to the grid.
 
     The sector's bounding box is spanned by the apex, the two edge end points
@@ -370,7 +371,7 @@ def _scan_capacity(poses, ranges, echo, half, eps, mu, rmax, r_ref, free_mode, w
                                              free_mode, w_ne)
         if not use:
             continue
-        br0, br1, bc0, bc1 = _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols)
+        br0, br1, bc0, bc1 = beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols)
         c = math.cos(th)
         s = math.sin(th)
         for i in range(br0, br1 + 1):
@@ -401,7 +402,7 @@ def _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mo
         )
         if not use:
             continue
-        br0, br1, bc0, bc1 = _beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols)
+        br0, br1, bc0, bc1 = beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols)
         c = math.cos(th)
         s = math.sin(th)
         for i in range(br0, br1 + 1):
@@ -491,7 +492,7 @@ def sonar_evidence(
         return BeamEvidence(0, 0, empty, empty.copy())
     ox, oy = spec.origin
     rows, cols = spec.shape
-    r0, r1, c0, c1 = _beam_bbox(p[0], p[1], p[2], r_far, half, ox, oy, spec.resolution,
+    r0, r1, c0, c1 = beam_bbox(p[0], p[1], p[2], r_far, half, ox, oy, spec.resolution,
                                 rows, cols)
     if r0 > r1:
         return BeamEvidence(0, 0, empty, empty.copy())

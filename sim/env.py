@@ -680,17 +680,17 @@ class OfficeNavEnv(gym.Env):
         P(occupied) of the Bayes fused map (``mapper.bayes_fused()``), or
         BetP(o) of the DS fused map (``pignistic(mapper.ds_fused()[0])``).
         Computed on demand, at most once per step (cached); the observation's
-        crop does not need it (:meth:`_fused_window` computes only its window).
+        crop does not need it (:meth:`map_window` computes only its window).
         """
         if self._mapper is None:
             raise RuntimeError("no map yet: call reset() first")
         if self._map_cache is None or self._map_cache[0] != self._steps:
-            m = self._fused_window(slice(None), slice(None))
+            m = self.map_window(slice(None), slice(None))
             m.setflags(write=False)
             self._map_cache = (self._steps, m)
         return self._map_cache[1]
 
-    def _fused_window(self, rows: slice, cols: slice) -> np.ndarray:
+    def map_window(self, rows: slice, cols: slice) -> np.ndarray:
         """Return the selected fused map over ``grid[rows, cols]``, float32 in [0, 1].
 
         :meth:`fusion.Mapper.fused_window`: the fusion rules are cell by cell,
@@ -940,7 +940,7 @@ class OfficeNavEnv(gym.Env):
         if self._map_cache is not None and self._map_cache[0] == self._steps:
             grid = self._map_cache[1][r0:r1, c0:c1]
         else:
-            grid = self._fused_window(slice(r0, r1), slice(c0, c1))
+            grid = self.map_window(slice(r0, r1), slice(c0, c1))
         m[0, 2] -= c0
         m[1, 2] -= r0
         out = cv2.warpAffine(

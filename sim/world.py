@@ -564,8 +564,18 @@ class World:
         self._scene_option = opt
         return renderer
 
-    def stereo(self) -> StereoFrame:
-        """Render the stereo pair now (the renderer and its GL context are created on first call).
+    @property
+    def has_renderer(self) -> bool:
+        """Whether this world holds a renderer (and so a GL context) now."""
+        return self._renderer is not None
+
+    @property
+    def ray_directions(self) -> np.ndarray:
+        """``(n_rays, 3)`` unit directions sampling each sonar cone, sonar frame (a copy)."""
+        return self._ray_local.copy()
+
+    def render_camera(self, index: int) -> np.ndarray:
+        """Render one camera of the stereo pair (0 left, 1 right): ``(H, W, 3)`` uint8.
 
         Raises
         ------
@@ -574,11 +584,20 @@ class World:
         """
         if self._renderer is None:
             self._renderer = self._make_renderer()
+        self._renderer.update_scene(self.data, camera=self._cams[index],
+                                    scene_option=self._scene_option)
+        return self._renderer.render()
+
+    def stereo(self) -> StereoFrame:
+        """Render the stereo pair now (the renderer and its GL context are created on first call).
+
+        Raises
+        ------
+        sim.GLUnavailableError
+            No EGL/OSMesa context can be made (the message names the packages to install).
+        """
         left_pose, right_pose = self.camera_poses()
-        images = []
-        for cam in self._cams:
-            self._renderer.update_scene(self.data, camera=cam, scene_option=self._scene_option)
-            images.append(self._renderer.render())
+        images = [self.render_camera(i) for i in range(len(self._cams))]
         return StereoFrame(
             left=images[0],
             right=images[1],

@@ -217,7 +217,7 @@ def test_current_map_is_the_mappers_fused_map_and_windows_match(fusion_method, u
     want = base.mapper.maps()[f"{fusion_method}_fused"]
     assert_array_equal(base.current_map(), want)
     rows, cols = slice(7, 41), slice(20, 77)
-    assert_array_equal(base._fused_window(rows, cols), want[rows, cols])
+    assert_array_equal(base.map_window(rows, cols), want[rows, cols])
     env.close()
 
 

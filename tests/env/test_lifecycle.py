@@ -32,12 +32,12 @@ def test_close_then_reset_step_render(env_id, fusion_method, small_world):
     first_steps = _steps(env)
     first_frame = env.render()
     world = env.unwrapped.world
-    assert world._renderer is not None  # the renderer holds the GL context (sim/world.py)
+    assert world.has_renderer  # the renderer holds the GL context (sim/world.py)
 
     env.close()
     assert env.unwrapped.world is None
     assert env.unwrapped.mapper is None
-    assert world._renderer is None
+    assert not world.has_renderer
     env.close()  # twice is fine
     for call in (lambda: env.step(np.zeros(2, np.float32)), env.render):
         with pytest.raises(RuntimeError, match=r"call reset\(\) first"):

@@ -205,5 +205,5 @@ def test_stereo_without_gl_raises_the_clear_error(tmp_path, monkeypatch):
     with sim.make_world(path, start=(0, 0, 0)) as w:
         with pytest.raises(sim.GLUnavailableError, match="test"):
             w.stereo()
-        assert w._renderer is None
+        assert not w.has_renderer
         w.sonar()  # the rest of the world keeps working

@@ -618,10 +618,10 @@ def test_bad_scene_and_config_arguments(tmp_path):
 def test_no_renderer_before_first_stereo(tmp_path):
     # A GL context opened in a constructor would deadlock forked workers.
     with make_world(write(tmp_path, ""), start=(0, 0, 0)) as w:
-        assert w._renderer is None
+        assert not w.has_renderer
         w.sonar()
         w.step(0.1, 0.0)
-        assert w._renderer is None
+        assert not w.has_renderer
 
 
 def test_public_names():

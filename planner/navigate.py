@@ -263,6 +263,11 @@ class GoalNavigator:
             fld, result = None, None
         if result is not None and result.reached and len(result.path) >= 2:
             path, source = np.asarray(result.path, dtype=np.float64), "plan"
+            if np.hypot(*(path[-1] - goal)) > 0:
+                # The descent stops within its tolerance of the goal; the goal's
+                # disc is free, so end the path on the goal itself (else the
+                # follower's own tolerance adds to it and the robot stops short).
+                path = np.vstack([path, goal])
         tight = None
         if path is None and fld is not None:
             if cfg.tight_factor < 1.0:

@@ -770,7 +770,10 @@ def drive_closed_loop(world, mapper, method: str, start, goal, preset: Preset, *
     mapper = copy.deepcopy(mapper)
     spec = mapper.spec
     world.reset(start=start)
-    cfg = planner.NavigatorConfig(planner=plan_config(seed, preset.plan_robot_radius))
+    # Inflate like the env's autopilot: by the circumscribed radius, so the
+    # robot may turn in place anywhere on its path (the tight fallback is
+    # then about the half-width plus the guard's margin).
+    cfg = planner.NavigatorConfig(planner=plan_config(seed, explore_radii(world)[0]))
     nav = planner.GoalNavigator(spec, cfg, footprint=world.robot_footprint)
     outline = footprint_outline(world)
     limits = (float(world.config.max_linear_speed), float(world.config.max_angular_speed))

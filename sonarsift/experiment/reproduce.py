@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from .survey import PLAN_MAPS, TRUTH_ROBOT_RADIUS, get_preset
+from .survey import PLAN_MAPS, get_preset, judge_radius, plan_radius
 
 __all__ = ["reproduce"]
 
@@ -102,7 +102,8 @@ def reproduce(
         if goal is None:
             goal = getattr(world, "default_goal", None)
         if goal is None:
-            goal = choose_goal(truth, spec, start_pose[:2], np.random.default_rng(seed))
+            goal = choose_goal(truth, spec, start_pose[:2], np.random.default_rng(seed),
+                               robot_radius=judge_radius(world))
         goal = (float(goal[0]), float(goal[1]))
         if not bool(spec.contains(goal[0], goal[1])):
             raise ValueError(f"goal {goal} lies outside the map {spec.extent}")
@@ -144,7 +145,7 @@ def reproduce(
         _, fname, _ = figures.FIGURES[name]
         p = paths[name]
         U, U_att = _potential(map_for_planning(name, maps), spec, goal, seed,
-                              pre.plan_robot_radius)
+                              plan_radius(world, pre))
         figures.plot_map_figure(os.path.join(out, fname), name, layers[name], spec,
                                 truth=truth, plan_path=p["path"], trajectory=p["trajectory"],
                                 start=start_pose, goal=goal, potential=U, potential_att=U_att,
@@ -194,8 +195,9 @@ def reproduce(
         "run": {
             "scene": scene, "scene_name": getattr(world, "scene_name", scene), "seed": int(seed),
             "preset": pre.name, "resolution": spec.resolution, "start": list(start_pose),
-            "goal": list(goal), "plan_robot_radius": pre.plan_robot_radius, "no_echo": pre.no_echo,
-            "truth_robot_radius": TRUTH_ROBOT_RADIUS, "n_scans": survey.n_scans,
+            "goal": list(goal), "plan_robot_radius": plan_radius(world, pre),
+            "no_echo": pre.no_echo, "truth_robot_radius": judge_radius(world),
+            "n_scans": survey.n_scans,
             "n_frames": survey.n_frames,
             "survey_reached_end": survey.reached, "survey_collision": survey.collided,
             "survey_time_s": float(survey.trajectory[-1, 0]),

@@ -25,11 +25,9 @@ __all__ = [
     "CLOSED_LOOP_MAPS",
     "METHODS",
     "PLAN_MAPS",
-    "PLAN_ROBOT_RADIUS",
     "PRESETS",
     "SENSORS",
     "SURVEY_MODES",
-    "TRUTH_ROBOT_RADIUS",
     "DriveResult",
     "Preset",
     "SurveyResult",
@@ -40,10 +38,12 @@ __all__ = [
     "explore_radii",
     "footprint_outline",
     "get_preset",
+    "judge_radius",
     "make_survey_world",
     "map_for_planning",
     "plan_and_drive",
     "plan_config",
+    "plan_radius",
     "run_survey",
     "score_maps",
     "sonar_model_for",
@@ -54,22 +54,31 @@ __all__ = [
 ]
 
 
-#: Obstacle inflation of the potential-field planner on the fused maps, metres
-#: (``Preset.plan_robot_radius``; every preset uses this value). The robot is
-#: 0.45 m across (half-width 0.225 m, circumscribed radius 0.30 m, which the
-#: env uses). Sonar cones widen walls by a cell or two on each side, so on the
-#: built-in office (fast preset, 5 cm grid, seed 0) the Bayes fused map's 1 m
-#: doors close at 0.25 m (planner ends in a local minimum) and at 0.30 m
-#: (oscillation), while 0.2 m reaches the goal on all five maps without a
-#: collision. The repulsive potential keeps paths centred in gaps; the MuJoCo
-#: drive (``collision``) and ``path_metrics`` at 0.25 m on the ground truth judge
-#: the paths with the real robot, so the smaller inflation cannot hide a crash.
-PLAN_ROBOT_RADIUS = 0.2
+def plan_radius(world, preset: Preset) -> float:
+    """Obstacle inflation of the planner on the estimated maps, metres.
 
-#: Radius the paths are judged with on the ground truth (``path_metrics``:
-#: ``path_collides_truth``) and the clearance of a chosen goal, metres: the
-#: robot's half-width 0.225 m rounded up.
-TRUTH_ROBOT_RADIUS = 0.25
+    ``preset.plan_robot_radius`` when set; else the robot's half-width (from
+    its MJCF, :class:`sim.RobotGeometry`) plus half a map cell. The follower
+    aligns the chassis with the path, so the half-width is what has to fit
+    through a gap; half a cell allows for the map's quantisation. Sonar cones
+    widen every wall by about a cell on each side, which a larger inflation
+    (the circumscribed radius) would turn into closed doors; the MuJoCo drive
+    and the ground-truth judging (:func:`judge_radius`) catch any path that
+    the smaller inflation lets too close.
+    """
+    if preset.plan_robot_radius is not None:
+        return float(preset.plan_robot_radius)
+    return float(world.robot_geometry.half_width) + 0.5 * float(preset.resolution)
+
+
+def judge_radius(world) -> float:
+    """Radius paths are judged with on the ground truth, metres: the robot's half-width.
+
+    A path whose centre line comes within the half-width of an occupied cell
+    makes the chassis hit it, however it is turned (``path_collides_truth``);
+    the same clearance, plus a margin, is asked of a chosen goal.
+    """
+    return float(world.robot_geometry.half_width)
 
 
 #: How a survey drives: "route" follows the scene's own route, "explore"
@@ -105,10 +114,9 @@ class Preset:
         Simulated-time budget of driving each planned path, seconds.
     noise : bool
         Turn the world's seeded sonar noise model on.
-    plan_robot_radius : float
-        Obstacle inflation of the potential-field planner on the maps, metres
-        (:data:`PLAN_ROBOT_RADIUS`); the MuJoCo drive and ``path_metrics`` on
-        the ground truth judge the paths with the real robot.
+    plan_robot_radius : float, optional
+        Obstacle inflation of the potential-field planner on the maps, metres;
+        None (every preset): derived from the robot (:func:`plan_radius`).
     no_echo : {"skip", "free"}
         How the sonar inverse model uses a reading with no echo
         (``fusion.SonarModel.no_echo``): the default "skip" ignores it; "free"
@@ -130,7 +138,7 @@ class Preset:
     explore_s_per_m2: float = 6.0
     max_drive_s: float = 120.0
     noise: bool = True
-    plan_robot_radius: float = PLAN_ROBOT_RADIUS
+    plan_robot_radius: float | None = None
     no_echo: str = "skip"
     survey: str = "auto"
 
@@ -152,7 +160,7 @@ class Preset:
             raise ValueError("preset time budgets must be > 0")
         if not self.route_spacing > 0:
             raise ValueError(f"preset route_spacing must be > 0, got {self.route_spacing}")
-        if not self.plan_robot_radius >= 0:
+        if self.plan_robot_radius is not None and not self.plan_robot_radius >= 0:
             raise ValueError(
                 f"preset plan_robot_radius must be >= 0, got {self.plan_robot_radius}")
 
@@ -299,7 +307,7 @@ def survey_route(world, truth: np.ndarray, spec, start_xy, preset: Preset) -> np
 
 
 def choose_goal(truth: np.ndarray, spec, start_xy, rng: np.random.Generator, *,
-                robot_radius: float = TRUTH_ROBOT_RADIUS,
+                robot_radius: float,
                 margin: float = 0.15) -> tuple[float, float]:
     """Choose a goal reachable from ``start_xy`` on the ground truth, far from it.
 
@@ -632,7 +640,7 @@ def map_for_planning(name: str, maps: dict[str, np.ndarray]) -> np.ndarray:
 
 
 
-def plan_config(seed: int = 0, robot_radius: float = PLAN_ROBOT_RADIUS):
+def plan_config(seed: int, robot_radius: float):
     """Return the planner settings used everywhere: escapes on, seeded, inflation given."""
     from .. import planner
 
@@ -692,7 +700,7 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
     """
     from .. import planner
 
-    cfg = plan_config(seed, preset.plan_robot_radius)
+    cfg = plan_config(seed, plan_radius(world, preset))
     out = {}
     for name in names:
         grid = map_for_planning(name, maps)
@@ -700,7 +708,7 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
         path = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
         status = getattr(res.status, "value", str(res.status))
         if len(path) >= 2:
-            pm = planner.path_metrics(path, truth, spec, robot_radius=TRUTH_ROBOT_RADIUS)
+            pm = planner.path_metrics(path, truth, spec, robot_radius=judge_radius(world))
         else:
             pm = {"length_m": 0.0, "length_ratio": float("nan"),
                   "min_clearance_m": float("nan"), "collides": False}

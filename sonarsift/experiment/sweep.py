@@ -148,6 +148,7 @@ def run_task(task: dict) -> dict:
     from .survey import (
         choose_goal,
         drive_closed_loop,
+        judge_radius,
         make_survey_world,
         plan_and_drive,
         run_survey,
@@ -167,7 +168,8 @@ def run_task(task: dict) -> dict:
         if goal is None:
             # The goal depends on the layout and the run seed only.
             goal = choose_goal(truth, spec, survey.start[:2],
-                               np.random.default_rng([scene, seed]))
+                               np.random.default_rng([scene, seed]),
+                               robot_radius=judge_radius(world))
         maps = mapper.maps()
         scores = score_maps(mapper, truth, maps)
         names = [f"{m}_{s}" for m in METHODS for s in SENSORS]

@@ -47,10 +47,15 @@ def test_metrics_schema_is_complete(fast_run):
         assert 0.0 <= entry["coverage"] <= 1.0
     assert set(m["paths"]) == {"bayes_fused", "ds_fused", "ds_m_o", "ds_m_e", "ds_m_oe"}
     # The planning inflation is a named setting, recorded with the run.
-    from sonarsift.experiment.survey import PLAN_ROBOT_RADIUS, get_preset
+    from sonarsift import sim
+    from sonarsift.experiment.survey import get_preset
 
-    assert m["run"]["plan_robot_radius"] == get_preset("fast").plan_robot_radius
-    assert m["run"]["plan_robot_radius"] == PLAN_ROBOT_RADIUS
+    # Derived from the robot's MJCF: its half-width plus half a map cell.
+    geometry = sim.robot_geometry()
+    assert get_preset("fast").plan_robot_radius is None
+    assert m["run"]["plan_robot_radius"] == pytest.approx(
+        geometry.half_width + 0.5 * get_preset("fast").resolution)
+    assert m["run"]["truth_robot_radius"] == pytest.approx(geometry.half_width)
     for key, entry in m["paths"].items():
         assert PATH_KEYS <= set(entry), key
         assert isinstance(entry["reached"], bool)

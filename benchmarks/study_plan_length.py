@@ -10,7 +10,8 @@ inflation, the smallest clearance on the ground truth, and how many plans
 needed escapes.
 
 Run ``python -m sonarsift.benchmarks.study_plan_length`` (``--scenes office
-random:0 random:1 ...``, ``--pairs 10``, ``--radius 0.25``).
+random:0 corridor:1 maze:0 ...``: a scene, or a family and its layout seed;
+``--pairs 10``, ``--radius 0.25``).
 """
 
 from __future__ import annotations
@@ -38,9 +39,9 @@ def run(scenes=("office", "random:0", "random:1", "random:2", "random:3"), pairs
 
     base = planner.PlannerConfig(field=planner.FieldConfig(robot_radius=radius))
     settings = {
-        "descent (paper)": dataclasses.replace(base, escape=False),
-        "escapes": base,
-        "escapes + smooth": dataclasses.replace(base, smooth=True),
+        "descent (paper)": dataclasses.replace(base, escape=False, smooth=False),
+        "escapes": dataclasses.replace(base, smooth=False),
+        "escapes + smooth (default)": dataclasses.replace(base, smooth=True),
     }
     rng = np.random.default_rng(seed)
     results = {k: [] for k in settings}
@@ -82,8 +83,8 @@ if __name__ == "__main__":
     ap.add_argument("--pairs", type=int, default=10)
     ap.add_argument("--radius", type=float, default=0.25)
     a = ap.parse_args()
-    print(f"{'setting':<18} {'reached':>9} {'median L/A*':>12} {'p90 L/A*':>9} "
+    print(f"{'setting':<26} {'reached':>9} {'median L/A*':>12} {'p90 L/A*':>9} "
           f"{'min clr':>8} {'escapes':>8}")
     for r in run(a.scenes, a.pairs, a.radius):
-        print(f"{r['setting']:<18} {r['reached']:>4}/{r['tasks']:<4} {r['median_ratio']:>12.3f} "
+        print(f"{r['setting']:<26} {r['reached']:>4}/{r['tasks']:<4} {r['median_ratio']:>12.3f} "
               f"{r['p90_ratio']:>9.3f} {r['min_clearance']:>8.3f} {r['with_escapes']:>8}")

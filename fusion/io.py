@@ -893,9 +893,13 @@ def import_nav2(yaml_path: str | os.PathLike) -> tuple[np.ndarray, GridSpec]:
     img_path = Path(image)
     if not img_path.is_absolute():
         img_path = yaml_path.parent / img_path
-    shade, opaque, spec = _read_image(
-        img_path, lambda rows, cols: GridSpec(origin=(ox, oy), resolution=res, shape=(rows, cols))
-    )
+    try:
+        shade, opaque, spec = _read_image(
+            img_path,
+            lambda rows, cols: GridSpec(origin=(ox, oy), resolution=res, shape=(rows, cols)))
+    except ValueError as exc:
+        # Name the YAML too: the image's name came from it (and may be wrong in it).
+        raise ValueError(f"{where}: {exc}") from None
 
     if mode == "raw":
         # map_server's raw mode uses the 8-bit value itself and ignores negate.

@@ -34,3 +34,19 @@ def pytest_collection_modifyitems(config, items):
     skip = pytest.mark.skip(reason=f"no OpenGL context for offscreen rendering: {why}")
     for item in gl_items:
         item.add_marker(skip)
+
+
+# CI runs hypothesis derandomized, so a run's outcome is the same on every
+# machine (the examples are still many and varied); locally every run draws
+# new examples and can find new bugs.
+def _hypothesis_profiles() -> None:
+    import os
+
+    from hypothesis import settings
+
+    settings.register_profile("ci", derandomize=True, print_blob=True)
+    if os.environ.get("CI"):
+        settings.load_profile("ci")
+
+
+_hypothesis_profiles()

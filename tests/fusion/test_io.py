@@ -750,3 +750,12 @@ def test_recording_minimal_hand_file(tmp_path):
     assert rec.settings == {}
     assert (rec.scans, rec.landmarks, rec.frames) == ([], [], [])
     assert rec.poses.dtype == np.float64
+
+
+def test_nav2_missing_image_names_the_yaml_that_names_it(tmp_path):
+    # The image file named in the YAML may be a typo: the error must point at the YAML.
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(3, 4))
+    _, yaml_path = export_nav2(np.zeros(spec.shape, np.float32), spec, tmp_path / "map")
+    yaml_path.write_text(yaml_path.read_text().replace("image: map.pgm", "image: lap.pgm"))
+    with pytest.raises(ValueError, match=r"map\.yaml.*lap\.pgm"):
+        import_nav2(yaml_path)

@@ -100,6 +100,16 @@ _NO_ECHO_HELP = (
 )
 
 
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """Add the options of every command that drives a survey: preset, no-echo, survey mode."""
+    p.add_argument("--preset", choices=PRESET_NAMES, default="fast",
+                   help="fast: 0.05 m grid, 320x240 images, stereo every 0.8 s (what CI "
+                        "runs); full: stereo every 0.2 s; tiny: 0.1 m, 96x72, for "
+                        "tests (default: fast)")
+    p.add_argument("--no-echo", choices=("skip", "free"), default="skip", help=_NO_ECHO_HELP)
+    p.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``sonarsift`` and its subcommands."""
     p = _Parser(prog="sonarsift",
@@ -122,13 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="goal in metres (default: the scene's, else a far reachable cell)")
     r.add_argument("--seed", type=_seed, default=0, help="seed of noise, goal and planner "
                                                         "(default: 0)")
-    r.add_argument("--preset", choices=PRESET_NAMES, default="fast",
-                   help="fast: 0.05 m grid, 320x240 images, stereo every 0.8 s (what CI "
-                        "runs); full: stereo every 0.2 s; tiny: 0.1 m, 96x72, for "
-                        "tests (default: fast)")
-    r.add_argument("--no-echo", choices=("skip", "free"), default="skip",
-                   help=_NO_ECHO_HELP)
-    r.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
+    _add_run_options(r)
     r.add_argument("--out", default="sonarsift-out", help="output folder (default: sonarsift-out)")
     r.set_defaults(func=_cmd_reproduce)
 
@@ -145,10 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local process pool or Ray (optional extra) (default: local)")
     b.add_argument("--address", default=None,
                    help="Ray cluster address (default: start a local Ray for the run)")
-    b.add_argument("--preset", choices=PRESET_NAMES, default="fast", help="(default: fast)")
-    b.add_argument("--no-echo", choices=("skip", "free"), default="skip",
-                   help=_NO_ECHO_HELP)
-    b.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
+    _add_run_options(b)
     b.add_argument("--family", choices=FAMILIES, default="random",
                    help="scene generator: random offices, or a scene family (corridor with "
                         "offices, cluttered open plan, maze, rooms with narrow doors); the "
@@ -195,10 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--scene", default="office", help="built-in scene or MJCF path")
     rec.add_argument("--start", type=_floats(3, "X,Y,THETA"), metavar="X,Y,THETA")
     rec.add_argument("--seed", type=_int, default=0)
-    rec.add_argument("--preset", choices=PRESET_NAMES, default="fast")
-    rec.add_argument("--no-echo", choices=("skip", "free"), default="skip",
-                   help=_NO_ECHO_HELP)
-    rec.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
+    _add_run_options(rec)
     rec.add_argument("--images", action="store_true", help="also store the stereo images")
     rec.add_argument("--format", choices=("npz", "rosbag2"), default="npz",
                      help="npz: the project's recording (fusion.save_recording); rosbag2: a ROS 2 "

@@ -390,12 +390,12 @@ class GoalNavigator:
             ok = np.isfinite(d)
             if not ok.any():
                 continue
-            xs, ys = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
-            cost = d[ok] + np.hypot(xs - gx, ys - gy)
-            cost[~self._allowed(xs, ys, start)] = np.inf
+            fx, fy = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
+            cost = d[ok] + np.hypot(fx - gx, fy - gy)
+            cost[~self._allowed(fx, fy, start)] = np.inf
             i = int(np.argmin(cost))
             if np.isfinite(cost[i]) and (best is None or cost[i] < best[0]):
-                best = (float(cost[i]), float(xs[i]), float(ys[i]))
+                best = (float(cost[i]), float(fx[i]), float(fy[i]))
         if best is not None:
             return best[1], best[2]
         if not clusters or not keep.any():

@@ -22,6 +22,7 @@ from sonarsift.planner import (
     GoalNavigator,
     NavigatorConfig,
     PlannerConfig,
+    PotentialField,
     clearance_grid,
 )
 
@@ -112,3 +113,43 @@ def test_goal_moves_reset_the_plan():
 def test_config_is_checked(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         NavigatorConfig(**bad)
+
+
+def test_an_unreachable_frontier_is_looked_at_from_the_nearest_reachable_cell():
+    # The robot stands against a wall with the goal straight behind it; beyond
+    # the wall a known-free strip borders the unknown: a frontier it cannot
+    # reach; the only reachable frontier is a speck right beside the robot,
+    # too near to be a target. The navigator must drive to a reachable cell
+    # near the frontier it cannot reach.
+    spec = GridSpec((0.0, 0.0), RES, (40, 60))
+    grid = np.full(spec.shape, 0.05, np.float32)
+    grid[:, 30] = 0.95                 # the wall
+    grid[:, 36:] = 0.5                 # unknown beyond a known-free strip (cols 31-35)
+    grid[[0, -1], :30] = 0.95
+    grid[:, 0] = 0.95
+    grid[19:21, 27:29] = 0.5           # a little unknown right beside the robot: too near to visit
+    nav = GoalNavigator(spec, NavigatorConfig(
+        planner=PlannerConfig(field=FieldConfig(robot_radius=0.25))))
+    start, goal = (2.6, 2.0, 0.0), (4.5, 2.0)
+    nav.command(start, grid, goal, speed_limits=LIMITS)
+    assert nav.source == "frontier"
+    end = nav.path[-1]
+    assert end[0] < 3.0  # on the robot's side of the wall
+    assert math.hypot(end[0] - start[0], end[1] - start[1]) >= nav.config.near
+
+
+def test_frontier_choice_with_only_too_near_and_unreachable_frontiers():
+    # A reachable frontier cluster lying within `near` of the robot, and one
+    # behind a wall: the choice must be a reachable cell looking at the second.
+    spec = GridSpec((0.0, 0.0), RES, (40, 60))
+    grid = np.full(spec.shape, 0.05, np.float32)
+    grid[:, 30] = 0.95
+    nav = GoalNavigator(spec)
+    nav._goal = (2.95, 2.0)  # right behind the wall: no cell brings it nearer by `near`
+    fld = PotentialField(grid, spec, FieldConfig(robot_radius=0.25))
+    near = np.array([[20, 26], [21, 26]])       # 0.1 m from the robot, reachable
+    behind = np.array([[r, 34] for r in range(10, 30)])  # beyond the wall
+    target = nav._pick_frontier(fld, [near, behind], (2.6, 2.05))
+    assert target is not None
+    assert target[0] < 3.0
+    assert math.hypot(target[0] - 2.6, target[1] - 2.05) >= nav.config.near

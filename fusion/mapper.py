@@ -213,7 +213,7 @@ class Mapper:
         Threshold of eq. (4) for the Bayes fusion, ½ < T_o ≤ 1. The paper gives no
         value; the default 0.9 means "one sensor is at least 90 % sure" before
         rule 1 declares the cell occupied. With the grids clamped to
-        P ≤ 0.97 (OctoMap), T_o ≥ 0.97 would disable rule 1, while a low T_o
+        P ≤ 0.97 (float32 0.97000003), T_o above that disables rule 1, while a low T_o
         such as 0.6 turns every faint hint of either sensor into certainty
         (a worse Brier score of the fused map; docs/fusion.md shows how to
         measure it on a recorded survey).

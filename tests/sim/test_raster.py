@@ -8,43 +8,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from raster_truth import assert_sandwich, disc_sd, rect_sd
 
 from sonarsift.fusion.types import GridSpec
 from sonarsift.sim import raster
 
 SPEC = GridSpec.from_bounds(0.0, 0.0, 3.0, 2.0, 0.1)
 BAND = (0.1, 0.3)
-
-
-def rect_sd(X, Y, cx, cy, hx, hy, yaw=0.0):
-    """Signed distance to a rotated rectangle (<= 0 inside)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    u = np.abs((X - cx) * c + (Y - cy) * s) - hx
-    v = np.abs(-(X - cx) * s + (Y - cy) * c) - hy
-    out = np.hypot(np.maximum(u, 0), np.maximum(v, 0))
-    return out + np.minimum(np.maximum(u, v), 0)
-
-
-def disc_sd(X, Y, cx, cy, r):
-    return np.hypot(X - cx, Y - cy) - r
-
-
-def assert_sandwich(occ, spec, sd, n=10):
-    """n × n samples per cell: a cell with a sample inside is marked; a marked cell has a
-    sample within one sample diagonal of the footprint (an exact overlap thinner than the
-    sample spacing can hide between samples)."""
-    res = spec.resolution
-    X, Y = spec.cell_centres()
-    offs = (np.arange(n) + 0.5) / n * res - res / 2
-    inside = np.zeros(spec.shape, bool)
-    near = np.zeros(spec.shape, bool)
-    for ox in offs:
-        for oy in offs:
-            d = sd(X + ox, Y + oy)
-            inside |= d <= 0
-            near |= d <= res / n * math.sqrt(2)
-    assert not np.any(inside & ~occ), "a cell holding part of a footprint is free"
-    assert not np.any(occ & ~near), "a cell marked occupied holds no footprint"
 
 
 coord = st.floats(0.2, 2.8)

@@ -8,6 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from raster_truth import assert_sandwich, disc_sd, rect_sd
 
 from sonarsift import sim
 from sonarsift.sim import WorldConfig, make_world
@@ -406,40 +407,6 @@ GT_BODY = """
 """
 
 
-def _rect_sd(X, Y, cx, cy, hx, hy, yaw=0.0):
-    """Signed distance to a rotated rectangle (<= 0 inside)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    u = np.abs((X - cx) * c + (Y - cy) * s) - hx
-    v = np.abs(-(X - cx) * s + (Y - cy) * c) - hy
-    out = np.hypot(np.maximum(u, 0), np.maximum(v, 0))
-    return out + np.minimum(np.maximum(u, v), 0)
-
-
-def _disc_sd(X, Y, cx, cy, r):
-    return np.hypot(X - cx, Y - cy) - r
-
-
-def _overlap_sandwich(occ, spec, sd, n=12):
-    """Check occ against brute-force supersampling of a footprint given by its signed distance.
-
-    n × n samples per cell: a cell with a sample inside must be marked; a marked
-    cell must have a sample within one sample diagonal of the footprint (an exact
-    overlap thinner than the sample spacing can hide between samples).
-    """
-    res = spec.resolution
-    X, Y = spec.cell_centres()
-    offs = (np.arange(n) + 0.5) / n * res - res / 2
-    inside = np.zeros(spec.shape, bool)
-    near = np.zeros(spec.shape, bool)
-    for ox in offs:
-        for oy in offs:
-            d = sd(X + ox, Y + oy)
-            inside |= d <= 0
-            near |= d <= res / n * math.sqrt(2)
-    assert not np.any(inside & ~occ), "a cell holding part of an obstacle is free"
-    assert not np.any(occ & ~near), "a cell marked occupied holds no obstacle"
-
-
 def test_ground_truth_matches_known_geometry(tmp_path):
     path = write(tmp_path, GT_BODY, floor=(3, 3, 3, 3), extra='<compiler angle="degree"/>')
     with make_world(path, start=(2.5, 3.5, 0)) as w:
@@ -451,15 +418,15 @@ def test_ground_truth_matches_known_geometry(tmp_path):
     # sqrt(0.2² − 0.05²); the 90°-tilted box stands 0.3 tall and 0.06 thick in y.
     def sd(X, Y):
         return np.minimum.reduce([
-            _rect_sd(X, Y, 3.0, 0.1, 3.0, 0.1),
-            _rect_sd(X, Y, 0.1, 3.0, 0.1, 3.0),
-            _rect_sd(X, Y, 3.3, 2.2, 0.6, 0.3, math.radians(30)),
-            _disc_sd(X, Y, 4.5, 4.5, 0.23),
-            _disc_sd(X, Y, 1.5, 4.6, math.sqrt(0.2**2 - 0.05**2)),
-            _rect_sd(X, Y, 2.0, 1.0, 0.3, 0.06),
+            rect_sd(X, Y, 3.0, 0.1, 3.0, 0.1),
+            rect_sd(X, Y, 0.1, 3.0, 0.1, 3.0),
+            rect_sd(X, Y, 3.3, 2.2, 0.6, 0.3, math.radians(30)),
+            disc_sd(X, Y, 4.5, 4.5, 0.23),
+            disc_sd(X, Y, 1.5, 4.6, math.sqrt(0.2**2 - 0.05**2)),
+            rect_sd(X, Y, 2.0, 1.0, 0.3, 0.06),
         ])
 
-    _overlap_sandwich(occ, spec, sd)
+    assert_sandwich(occ, spec, sd, n=12)
     # Walls aligned with cell edges occupy exactly their cells, no neighbour.
     assert occ[:4, :120].all()
     assert not occ[4, 10:20].any()
@@ -482,7 +449,7 @@ def test_ground_truth_keeps_panels_thinner_than_a_cell(tmp_path):
     assert occ[rows, 20].all()
     assert not occ[:, :19].any()
     assert not occ[:, 21:].any()
-    _overlap_sandwich(occ, spec, lambda X, Y: _rect_sd(X, Y, 2.0, 3.0, 0.015, 0.5))
+    assert_sandwich(occ, spec, lambda X, Y: rect_sd(X, Y, 2.0, 3.0, 0.015, 0.5), n=12)
 
 
 def test_ground_truth_of_tilted_capsule_and_ellipsoid(tmp_path):
@@ -509,7 +476,7 @@ def test_ground_truth_of_tilted_capsule_and_ellipsoid(tmp_path):
         return np.hypot(X - t, Y - 1.0) - 0.1
 
     near_cap = np.hypot(X - np.clip(X, 1, 3), Y - 1) < 0.5
-    _overlap_sandwich(np.where(near_cap, occ, False), spec, cap_sd)
+    assert_sandwich(np.where(near_cap, occ, False), spec, cap_sd, n=12)
 
 
 def test_ground_truth_indexing_and_resolution(tmp_path):

@@ -45,6 +45,7 @@ from scipy import ndimage
 from .. import fusion
 from ..fusion import GridSpec, Landmarks, SonarScan
 from . import _gl
+from .robot import robot_geometry
 from .scene import SCENE_FAMILIES
 from .world import World, WorldConfig, make_world
 
@@ -334,7 +335,7 @@ class OfficeNavEnv(gym.Env):
     | ``control_dt``        | 0.1        | simulated seconds per step                       |
     | ``metrics_every``     | 50         | map metrics in ``info`` every n ≥ 1 steps        |
     | ``goal_tolerance``    | 0.3        | success radius around the goal, m                |
-    | ``robot_radius``      | 0.3        | start/goal clearance, autopilot inflation, m     |
+    | ``robot_radius``      | None       | start/goal clearance, autopilot inflation, m     |
     | ``min_goal_distance`` | 2.0        | drawn goals at least this far where possible, m  |
     | ``t_o``               | None       | T_o of the Bayes fusion rule (eq. 4); None: the  |
     |                       |            | ``fusion.Mapper`` default                        |
@@ -344,8 +345,9 @@ class OfficeNavEnv(gym.Env):
     | ``time_penalty``      | 0.01       | cost per step                                    |
     | ``render_mode``       | None       | None or "rgb_array"                              |
 
-    ``robot_radius`` 0.3 m is the chassis' circumscribed radius (0.30 m), so
-    a robot turning in place there touches nothing.
+    ``robot_radius`` None is the chassis' circumscribed radius, read from its
+    MJCF (:func:`sim.robot_geometry`), so a robot turning in place there
+    touches nothing.
 
     ## Version History
 
@@ -371,7 +373,7 @@ class OfficeNavEnv(gym.Env):
         control_dt: float = 0.1,
         metrics_every: int = 50,
         goal_tolerance: float = 0.3,
-        robot_radius: float = 0.3,
+        robot_radius: float | None = None,
         min_goal_distance: float = 2.0,
         t_o: float | None = None,
         progress_weight: float = 1.0,
@@ -412,6 +414,10 @@ class OfficeNavEnv(gym.Env):
         self._control_dt = _check_number("control_dt", control_dt, low=0.0, strict=True)
         self._metrics_every = _check_int("metrics_every", metrics_every, low=1)
         self._goal_tol = _check_number("goal_tolerance", goal_tolerance, low=0.0, strict=True)
+        if robot_radius is None:
+            # The chassis' circumscribed radius, from its MJCF: a robot turning
+            # in place with this much clearance touches nothing.
+            robot_radius = robot_geometry().circumscribed_radius
         self._robot_radius = _check_number("robot_radius", robot_radius, low=0.0)
         self._min_goal_distance = _check_number("min_goal_distance", min_goal_distance, low=0.0)
         self._t_o = None if t_o is None else _check_number("t_o", t_o, low=0.5, strict=True,

@@ -409,3 +409,9 @@ def test_step_before_reset_raises():
 def test_bad_kwargs(kwargs, match):
     with pytest.raises(ValueError, match=match):
         sim.OfficeNavEnv(**kwargs)
+
+
+def test_default_robot_radius_is_the_chassis_circumscribed_radius():
+    env = gym.make("sonarsift/OfficeNav-v0")
+    assert env.unwrapped.robot_radius == pytest.approx(sim.robot_geometry().circumscribed_radius)
+    env.close()

@@ -95,7 +95,7 @@ def test_points_inside_obstacles_are_refused(office_env, office_task):
         office_env.reset(options={"start": start, "goal": wall})
     with pytest.raises(ValueError, match=r"options\['start'\] .* is inside an obstacle"):
         office_env.reset(options={"start": (*wall, 0.0)})
-    # robot_radius 0.3: a free cell 0.15 m from a wall is still too close
+    # robot_radius (the circumscribed radius, ~0.3 m): a cell 0.15 m from a wall is too close
     base = office_env.unwrapped
     truth, spec = base.ground_truth, base.map_spec
     clearance = ndimage.distance_transform_edt(~truth) * spec.resolution

@@ -243,17 +243,11 @@ _MAP_FILES = ("maps.npz", "maps_overview.png", "fig5_bayes_fused.png", "map_info
 
 def _check_map_out(out: str) -> None:
     """Refuse an output folder where a result could not be written, before any work."""
-    from .report import check_writable
+    from .report import check_output_layout, check_writable
 
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise ValueError(f"output folder {out!r} is a file, not a folder")
+    check_output_layout(out, what="output folder", writer="map", folders=("nav2",),
+                        files=_MAP_FILES)
     nav2 = os.path.join(out, "nav2")
-    if os.path.exists(nav2) and not os.path.isdir(nav2):
-        raise ValueError(f"{nav2} is a file; map writes its nav2 maps into a folder there")
-    for name in _MAP_FILES:
-        path = os.path.join(out, name)
-        if os.path.isdir(path):
-            raise ValueError(f"{path} is a folder; map writes a file there")
     check_writable(out)
     if os.path.isdir(nav2):
         check_writable(nav2)

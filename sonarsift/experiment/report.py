@@ -18,6 +18,7 @@ import numpy as np
 from ..fusion.atomic import atomic_write
 
 __all__ = [
+    "check_output_layout",
     "check_writable",
     "reproduce_report",
     "sweep_report",
@@ -52,6 +53,30 @@ def _clean(obj):
 def write_json(path: str | os.PathLike, obj) -> None:
     """Write ``obj`` as indented JSON atomically (NaN and inf become ``null``)."""
     write_text(path, json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n")
+
+
+def check_output_layout(out: str, *, what: str, writer: str, folders=(), files=()) -> None:
+    """Refuse, before any work, an output folder where some result could not be written.
+
+    ``out`` must be a folder (or not exist yet); each of ``folders`` (paths
+    relative to it) a folder or absent; each of ``files`` a regular file or
+    absent. ``what`` names ``out`` in messages, ``writer`` the command.
+
+    Raises
+    ------
+    ValueError
+        Naming the path that is in the way.
+    """
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"{what} {out!r} is a file, not a folder")
+    for name in folders:
+        path = os.path.join(out, name)
+        if os.path.exists(path) and not os.path.isdir(path):
+            raise ValueError(f"{path} is not a folder; {writer} writes into a folder there")
+    for name in files:
+        path = os.path.join(out, name)
+        if os.path.exists(path) and not os.path.isfile(path):
+            raise ValueError(f"{path} is not a regular file; {writer} writes its {name} there")
 
 
 def check_writable(out: str | os.PathLike) -> str:

@@ -259,15 +259,10 @@ def _differences(have, want, prefix: str = "") -> list[str]:
 
 def _check_folder(out: str) -> None:
     """Refuse, before any work, a results folder where some output could not be written."""
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise ValueError(f"results folder {out!r} is a file, not a folder")
-    tdir = os.path.join(out, "tasks")
-    if os.path.exists(tdir) and not os.path.isdir(tdir):
-        raise ValueError(f"{tdir} is not a folder; bench keeps one file per finished task there")
-    for name in ("manifest.json", *OUTPUT_FILES):
-        path = os.path.join(out, name)
-        if os.path.exists(path) and not os.path.isfile(path):
-            raise ValueError(f"{path} is not a regular file; bench writes its {name} there")
+    from .report import check_output_layout
+
+    check_output_layout(out, what="results folder", writer="bench", folders=("tasks",),
+                        files=("manifest.json", *OUTPUT_FILES))
 
 
 def _check_manifest(data, path: str, settings: dict) -> None:

@@ -12,7 +12,8 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["GLUnavailableError", "check_gl", "check_not_forked", "configure_gl"]
+__all__ = ["GLUnavailableError", "check_gl", "check_not_forked", "configure_gl",
+           "safe_start_method"]
 
 #: Backends tried, in order, when neither MUJOCO_GL nor a display is set.
 HEADLESS_BACKENDS = ("egl", "osmesa")
@@ -204,8 +205,14 @@ def _watch_forks() -> None:
     import multiprocessing as mp
 
     if mp.get_start_method(allow_none=True) is None:
-        methods = mp.get_all_start_methods()
-        mp.set_start_method("forkserver" if "forkserver" in methods else "spawn")
+        mp.set_start_method(safe_start_method())
+
+
+def safe_start_method() -> str:
+    """``forkserver`` where the platform has it, else ``spawn``: workers that can render."""
+    import multiprocessing as mp
+
+    return "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
 
 
 def check_not_forked() -> None:

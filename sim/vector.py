@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from .._gymnasium import ENV_IDS
+from ._gl import safe_start_method
 
 __all__ = ["make_vector_env", "safe_start_method"]
 
@@ -30,9 +31,6 @@ _BASE_ID = "sonarsift/OfficeNav-v0"
 _ID_OF_SCENE = {scene: env_id for env_id, scene in ENV_IDS.items()}
 
 
-def safe_start_method() -> str:
-    """``forkserver`` where the platform has it, else ``spawn``."""
-    return "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
 
 
 def _make_one(env_id: str, kwargs: dict[str, Any]) -> gym.Env:

@@ -91,16 +91,14 @@ def synthetic_drive(n_scans: int, *, seed: int = 0):
                               aperture=APERTURE, min_range=MIN_RANGE, max_range=MAX_RANGE,
                               no_echo=no_echo[k], time=t[k]) for k in range(n_scans)]
     poses = np.column_stack([t, x, y, yaw])
-    model = {"aperture": APERTURE, "min_range": MIN_RANGE, "max_range": MAX_RANGE}
-    rec = fusion.Recording(scans=scans, poses=poses,
-                           settings={"mapper": {"sonar_model": model}})
+    rec = fusion.Recording(scans=scans, poses=poses)
     return rec, mounts, (t, base)
 
 
 def bench(n_scans: int, repeats: int) -> list[dict]:
     """Time both paths on a drive of ``n_scans`` scans; check they give the same maps."""
     rec, mounts, track = synthetic_drive(n_scans)
-    model = fusion.SonarModel(aperture=APERTURE, min_range=MIN_RANGE, max_range=MAX_RANGE)
+    model = fusion.SonarModel()  # the scans (and the bag's Range messages) carry the geometry
     with tempfile.TemporaryDirectory() as d:
         bag, npz = Path(d) / "drive", Path(d) / "drive.npz"
         fusion.write_bag(bag, rec, sonar_mounts=mounts, base_track=track)

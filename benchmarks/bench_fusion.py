@@ -30,7 +30,9 @@ from ..fusion.sonar import apply_scan, beam_bbox, sonar_evidence_dense
 from ._timing import main, median_time
 
 SPEC = GridSpec(origin=(-10.0, -10.0), resolution=0.05, shape=(400, 400))
-MODEL = SonarModel(aperture=math.radians(25.0), max_range=5.0)
+MODEL = SonarModel()
+#: The ring's geometry, which each scan carries (``SonarScan`` field names).
+SONAR = dict(aperture=math.radians(25.0), min_range=0.1, max_range=5.0)
 
 
 def ring_scan(worst: bool = False, seed: int = 0) -> SonarScan:
@@ -43,19 +45,20 @@ def ring_scan(worst: bool = False, seed: int = 0) -> SonarScan:
     no_echo[[3, 11]] = True
     if worst:
         no_echo[:] = True
-    ranges[no_echo] = MODEL.max_range
-    return SonarScan(ranges, poses, MODEL.aperture, MODEL.min_range, MODEL.max_range, no_echo)
+    ranges[no_echo] = SONAR["max_range"]
+    return SonarScan(ranges, poses, no_echo=no_echo, **SONAR)
 
 
 def numpy_scan_update(scan: SonarScan, lo: np.ndarray, masses: np.ndarray, spec: GridSpec,
                       window: bool) -> None:
     """Run the reference: numpy model per beam (whole grid, or the beam's window), numpy updates."""
-    half = 0.5 * MODEL.aperture
+    half = 0.5 * scan.aperture
+    geometry = dict(aperture=scan.aperture, min_range=scan.min_range, max_range=scan.max_range)
     lo_min, lo_max = math.log(0.12 / 0.88), math.log(0.97 / 0.03)
     for n in range(len(scan)):
         pose, r, ne = scan.poses[n], scan.ranges[n], bool(scan.no_echo[n])
         if window:
-            r_far = MODEL.max_range if ne else r + MODEL.epsilon_for(spec)
+            r_far = scan.max_range if ne else r + MODEL.epsilon_for(spec)
             r0, r1, c0, c1 = beam_bbox(pose[0], pose[1], pose[2], r_far, half, *spec.origin,
                                         spec.resolution, *spec.shape)
             if r0 > r1:
@@ -66,7 +69,7 @@ def numpy_scan_update(scan: SonarScan, lo: np.ndarray, masses: np.ndarray, spec:
             sl = (slice(r0, r1 + 1), slice(c0, c1 + 1))
         else:
             sub, sl = spec, (slice(None), slice(None))
-        po, pe = sonar_evidence_dense(MODEL, pose, r, ne, sub)
+        po, pe = sonar_evidence_dense(MODEL, pose, r, ne, sub, **geometry)
         po = po.astype(np.float64)
         pe = pe.astype(np.float64)
         hit = (po > 0) | (pe > 0)

@@ -19,7 +19,7 @@ from typing import TextIO
 __all__ = ["BENCH_MODULES", "format_table", "perf"]
 
 BENCH_MODULES = ("bench_world", "bench_fusion", "bench_stereo", "bench_planner", "bench_env",
-                 "bench_bag")
+                 "bench_bag", "bench_rays")
 
 
 def _num(v, unit: str = "") -> str:

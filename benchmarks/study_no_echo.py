@@ -2,16 +2,14 @@
 
 Drives the built-in office's survey route twice (world noise off, then on),
 maps the sonar scans into a Bayes grid at 5 cm with the two no-echo rules of
-``fusion.SonarModel`` ("free": the default, clearing to R_max at reduced
-weight; "skip": ignore the reading) and scores each map against the ground
-truth over its observed cells.
+``fusion.SonarModel`` ("free": clearing to R_max at reduced weight;
+"skip", the default: ignore the reading) and scores each map against the
+ground truth over its observed cells.
 
 Run: ``python -m sonarsift.benchmarks.study_no_echo``.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 
@@ -45,7 +43,7 @@ def run(resolution: float = 0.05) -> list[dict]:
         truth, spec, scans = _survey(noise, resolution)
         lost = float(np.mean([s.no_echo.mean() for s in scans]))
         for rule in ("free", "skip"):
-            model = dataclasses.replace(fusion.SonarModel.from_scan(scans[0]), no_echo=rule)
+            model = fusion.SonarModel(no_echo=rule)
             grid = fusion.BayesGrid(spec)
             for scan in scans:
                 grid.update_scan(scan, model)

@@ -42,16 +42,15 @@ def _record(scene: str, layout_seed: int | None):
 def run(n_generated: int = 3, caps=CAPS) -> list[dict]:
     """One row per (scene, cap); see the module docstring."""
     from .. import fusion
-    from ..experiment.survey import sonar_model_for
 
     rows = []
     scenes = [("office", None)] + [("random", k) for k in range(n_generated)]
     for scene, layout in scenes:
-        res, wcfg, pre = _record(scene, layout)
+        res, _, pre = _record(scene, layout)
         rec = res.recording
         name = scene if layout is None else f"random/{layout}"
         for cap in caps:
-            mapper = fusion.Mapper(res.spec, sonar_model=sonar_model_for(wcfg, pre.no_echo),
+            mapper = fusion.Mapper(res.spec, sonar_model=fusion.SonarModel(no_echo=pre.no_echo),
                                    stereo_config=fusion.StereoConfig(n_features=cap))
             for scan in rec.scans:
                 mapper.add_scan(scan)

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from .numba_cache import cached_njit
+from .raycast import P_HIT, P_MISS, ray_evidence
 from .sonar import SonarModel, apply_scan
 from .types import CellEvidence, GridSpec, SonarScan
 
@@ -273,8 +274,83 @@ class EvidenceGrid:
         if len(ev):
             self.update_sequence(ev.index, ev.phi_o, ev.phi_e)
 
+    def insert_rays(self, origins, endpoints, *, max_range=None, p_hit: float = P_HIT,
+                    p_miss: float = P_MISS) -> int:
+        """Insert a point cloud's rays, as OctoMap's ``insertPointCloud`` does (in 2-D).
+
+        Each ray walks the exact traversal of :mod:`fusion.raycast` from its
+        origin to its endpoint: the endpoint's cell gets occupied evidence,
+        the cells before it on the walk (the origin's cell included) free
+        evidence. Within one call a cell that is any ray's endpoint is not
+        freed by another ray (occupied wins) and every cell is updated at most
+        once, however many rays cross it. Hits enter as Φ_o = 2·p_hit − 1,
+        misses as Φ_e = 1 − 2·p_miss (:func:`~fusion.raycast.ray_evidence`),
+        through this grid's :meth:`update_sequence`: a Bayes cell's log-odds
+        moves by logit(p_hit) or logit(p_miss), then is clamped; one update
+        of a vacuous DS cell gives BetP = p_hit or p_miss. Every updated
+        cell counts as observed. Rays are in the plane: z is ignored.
+
+        Parameters
+        ----------
+        origins : (2,), (3,), (N, 2) or (N, 3) array_like
+            The sensor origin, or one origin per ray (x, y[, z]), metres.
+        endpoints : (N, 2) or (N, 3) array_like
+            The measured points.
+        max_range : float or (N,) array_like, optional
+            A ray longer (in x, y) than this is cut at ``max_range``: it
+            frees the cells before the cut point's cell and marks nothing
+            occupied (OctoMap's rule). ``None``: no limit.
+        p_hit, p_miss : float
+            P(occupied) of a hit and of a pass, 0 < p_miss < ½ < p_hit < 1
+            (OctoMap's defaults 0.7 and 0.4).
+
+        Returns
+        -------
+        int
+            The number of cells updated (occupied plus free).
+
+        Raises
+        ------
+        ValueError
+            (grid unchanged) Arrays not (N, 2)/(N, 3), coordinates not
+            finite, ``max_range`` not finite and > 0, or probabilities out of
+            range.
+        """
+        ev = ray_evidence(self.spec, origins, endpoints, max_range=max_range, p_hit=p_hit,
+                          p_miss=p_miss)
+        # The cells are unique by construction: update_sequence applies them
+        # without update_cells' sort-based uniqueness check.
+        return self.update_sequence(ev.index, ev.phi_o, ev.phi_e)
+
     def update_sequence(self, index, phi_o, phi_e) -> int:  # pragma: no cover - abstract
         """Apply evidence entries in order (each grid implements its rule)."""
+        raise NotImplementedError
+
+    def certify_free(self, index) -> int:  # pragma: no cover - abstract
+        """Certify cells free because the robot's footprint covered them, once per cell.
+
+        The footprint is a second source, wrong with probability ε
+        (``footprint_error``), that reports "empty"; each grid applies it with
+        its own rule (its class docstring), and a certified cell's P(occupied)
+        (BetP for Dempster-Shafer) stays at most ``certified_max`` < ½ whatever
+        later sensor evidence says. Repeated coverage adds nothing.
+
+        Parameters
+        ----------
+        index : array_like of int
+            Flat C-order cell indices; repeats allowed. The cells count as
+            observed.
+
+        Returns
+        -------
+        int
+            The number of cells certified now that were not before.
+
+        Raises
+        ------
+        ValueError
+            If an index is not an integer or is off the grid (grid unchanged).
+        """
         raise NotImplementedError
 
 
@@ -356,23 +432,18 @@ class BayesGrid(EvidenceGrid):
     def update_scan(self, scan: SonarScan, model: SonarModel | None = None) -> int:
         """Apply a sonar scan beam by beam (evidence from :func:`~fusion.sonar.scan_evidence`).
 
-        ``model=None`` takes aperture and ranges from the scan. Raises
-        ``ValueError`` (grid unchanged) on a NaN, infinite or negative echo
-        range. Returns the number of cell evidences applied.
+        The beam geometry comes from the scan, the inverse-model settings from
+        ``model`` (``None``: ``SonarModel()``). Raises ``ValueError`` (grid
+        unchanged) on a NaN, infinite or negative echo range. Returns the
+        number of cell evidences applied.
         """
         return apply_scan(scan, model, self.spec, bayes=self)
 
     def certify_free(self, index) -> int:
-        """Certify cells free (the robot's footprint covered them): l ← l + logit ε, once per cell.
+        """Certify cells free by the log-odds rule l ← l + logit ε.
 
-        ``index`` holds flat C-order cell indices (repeats allowed). The
-        cells count as observed; see the class docstring for the rule.
-        Returns the number of cells certified now that were not before.
-
-        Raises
-        ------
-        ValueError
-            If an index is not an integer or is off the grid (grid unchanged).
+        The contract is :meth:`EvidenceGrid.certify_free`'s. From then on the
+        cell's clamp interval is shifted by logit ε (class docstring).
         """
         idx = check_cells(index, self.spec)
         return int(_bayes_certify_kernel(flat_view(self.log_odds, "log_odds"),

@@ -198,22 +198,18 @@ class DSGrid(EvidenceGrid):
     def update_scan(self, scan: SonarScan, model: SonarModel | None = None) -> int:
         """Apply a sonar scan beam by beam; ``ValueError`` (grid unchanged) on a bad range.
 
-        ``model=None`` takes aperture and ranges from the scan. Returns the
-        number of cell evidences applied.
+        Same contract as :meth:`fusion.BayesGrid.update_scan` (geometry from
+        the scan, ``model=None``: ``SonarModel()``). Returns the number of
+        cell evidences applied.
         """
         return apply_scan(scan, model, self.spec, ds=self)
 
     def certify_free(self, index) -> int:
-        """Certify cells free (the robot's footprint covered them), once per cell.
+        """Certify cells free by Dempster's rule with the mass F = (0, 1 − 2ε, 2ε).
 
-        ``index`` holds flat C-order cell indices (repeats allowed). The
-        cells count as observed; see the class docstring for the rule.
-        Returns the number of cells certified now that were not before.
-
-        Raises
-        ------
-        ValueError
-            If an index is not an integer or is off the grid (grid unchanged).
+        The contract is :meth:`fusion.bayes.EvidenceGrid.certify_free`'s. The
+        bound is kept by the skip rule, and a cell the certification would
+        leave above it is set to F (class docstring).
         """
         idx = check_cells(index, self.spec)
         e = self.footprint_error

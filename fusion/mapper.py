@@ -9,13 +9,22 @@ the robot's own footprint and driven track as free evidence
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .bayes import FOOTPRINT_ERROR, BayesGrid, check_window
-from .combine import bayes_fuse, check_t_o, ds_combine, pignistic
+from .combine import (
+    FusionConfig,
+    bayes_fuse,
+    check_t_o,
+    discounted_combine,
+    ds_combine,
+    logodds_fuse,
+    pignistic,
+)
 from .ds import DSGrid
 from .sonar import SonarModel, apply_scan
 from .types import GridSpec, Landmarks, SonarScan, StereoFrame
@@ -194,8 +203,9 @@ class Mapper:
     Keeps four grids: ``bayes_sonar`` and ``ds_sonar`` (fed by
     :meth:`add_scan`; one evidence computation feeds both), ``bayes_sift``
     and ``ds_sift`` (fed by :meth:`add_landmarks`). Fused maps are computed on
-    request: Bayes by eqs. (4)–(5) (:func:`~fusion.bayes_fuse`), DS by
-    Dempster's rule between the two sensor mass grids
+    request by the rules of ``fusion`` (:class:`~fusion.FusionConfig`); by
+    default the paper's: Bayes by eqs. (4)–(5) (:func:`~fusion.bayes_fuse`),
+    DS by Dempster's rule between the two sensor mass grids
     (:func:`~fusion.ds_combine`). :meth:`add_footprint` and :meth:`add_track`
     certify the cells the robot's body covered as free in all four grids
     (docs/fusion.md, "Footprint"). Deterministic: the same inputs in the
@@ -209,14 +219,20 @@ class Mapper:
         Sonar inverse model; default ``SonarModel()``.
     stereo_config : StereoConfig, optional
         Passed to ``fusion.stereo`` (``None``: its defaults).
-    t_o : float
-        Threshold of eq. (4) for the Bayes fusion, ½ < T_o ≤ 1. The paper gives no
-        value; the default 0.9 means "one sensor is at least 90 % sure" before
-        rule 1 declares the cell occupied. With the grids clamped to
-        P ≤ 0.97 (float32 0.97000003), T_o above that disables rule 1, while a low T_o
-        such as 0.6 turns every faint hint of either sensor into certainty
-        (a worse Brier score of the fused map; docs/fusion.md shows how to
-        measure it on a recorded survey).
+    t_o : float, optional
+        Threshold of eq. (4) for the "t_o" Bayes rule, ½ < T_o ≤ 1; the same
+        as ``fusion=FusionConfig(t_o=...)`` (giving both with different
+        values is a ``ValueError``). The paper gives no value; the default
+        0.9 means "one sensor is at least 90 % sure" before rule 1 declares
+        the cell occupied. With the grids clamped to P ≤ 0.97 (float32
+        0.97000003), T_o above that disables rule 1, while a low T_o such as
+        0.6 turns every faint hint of either sensor into certainty (a worse
+        Brier score of the fused map; docs/fusion.md shows how to measure it
+        on a recorded survey).
+    fusion : FusionConfig, optional
+        The fusion rules of both methods and their settings; default
+        ``FusionConfig()``, the paper's rules (T_o threshold rule, Dempster's
+        rule), with ``t_o`` if given.
     footprint_error : float
         Probability ε that the footprint wrongly certifies a cell free (pose
         error, or an obstacle placed there later), 0 < ε < 1 − 0.97; default
@@ -231,7 +247,8 @@ class Mapper:
         *,
         sonar_model: SonarModel | None = None,
         stereo_config: StereoConfig | None = None,
-        t_o: float = 0.9,
+        t_o: float | None = None,
+        fusion: FusionConfig | None = None,
         footprint_error: float = FOOTPRINT_ERROR,
     ) -> None:
         if not isinstance(spec, GridSpec):
@@ -241,13 +258,43 @@ class Mapper:
         self.spec = spec
         self.sonar_model = sonar_model if sonar_model is not None else SonarModel()
         self.stereo_config = stereo_config
-        self.t_o = check_t_o(t_o)
+        if fusion is None:
+            fusion = FusionConfig() if t_o is None else FusionConfig(t_o=check_t_o(t_o))
+        elif not isinstance(fusion, FusionConfig):
+            raise ValueError(f"fusion must be a FusionConfig, got {type(fusion).__name__}")
+        elif t_o is not None and check_t_o(t_o) != fusion.t_o:
+            raise ValueError(f"t_o={t_o!r} differs from fusion.t_o={fusion.t_o!r}; give T_o "
+                             "once, in the FusionConfig")
+        self.fusion = fusion
         self.bayes_sonar = BayesGrid(spec, footprint_error=footprint_error)
         self.bayes_sift = BayesGrid(spec, footprint_error=footprint_error)
         self.footprint_error = self.bayes_sonar.footprint_error
         cap = self.bayes_sonar.certified_max
         self.ds_sonar = DSGrid(spec, footprint_error=footprint_error, certified_max=cap)
         self.ds_sift = DSGrid(spec, footprint_error=footprint_error, certified_max=cap)
+
+    @property
+    def t_o(self) -> float:
+        """T_o of the "t_o" Bayes rule (``fusion.t_o``)."""
+        return self.fusion.t_o
+
+    def with_fusion(self, fusion: FusionConfig) -> Mapper:
+        """Return a mapper that shares this one's grids but fuses them by the rules ``fusion``.
+
+        Nothing is copied: evidence added to either mapper shows in both.
+        Cheap, because every fusion rule is computed on request from the
+        grids, so one survey's maps can be read under every rule.
+
+        Raises
+        ------
+        ValueError
+            If ``fusion`` is not a :class:`~fusion.FusionConfig`.
+        """
+        if not isinstance(fusion, FusionConfig):
+            raise ValueError(f"fusion must be a FusionConfig, got {type(fusion).__name__}")
+        view = copy.copy(self)
+        view.fusion = fusion
+        return view
 
     @property
     def certified_max(self) -> float:
@@ -259,7 +306,9 @@ class Mapper:
     def add_scan(self, scan: SonarScan) -> int:
         """Apply a sonar scan to ``bayes_sonar`` and ``ds_sonar`` (shared evidence, computed once).
 
-        Returns the number of cell evidences applied to each grid.
+        The beam geometry (aperture, blind zone, maximum range) is the scan's,
+        the inverse-model settings are ``sonar_model``'s. Returns the number of
+        cell evidences applied to each grid.
         """
         return apply_scan(scan, self.sonar_model, self.spec, bayes=self.bayes_sonar,
                           ds=self.ds_sonar)
@@ -342,24 +391,56 @@ class Mapper:
     # ------------------------------------------------------------------ maps
 
     def bayes_fused(self, window=None) -> np.ndarray:
-        """``(H, W)`` float32 fused P(occupied), eqs. (4)–(5) with rule 1.
+        """``(H, W)`` float32 fused P(occupied) by the Bayes rule ``fusion.bayes``.
+
+        - "t_o": eqs. (4)–(5) with rule 1 (:func:`~fusion.bayes_fuse`) on the
+          grids' probabilities.
+        - "logodds", "weighted_logodds": :func:`~fusion.logodds_fuse` on the
+          grids' log-odds (exact, no round trip through float32 P), weights
+          ``fusion.weights``. The common part is the footprint's logit ε in
+          the cells both grids certified free (counted once, not once per
+          grid), and the evidence part is clipped to the grids' clamp
+          [logit p_min, logit p_max], so the fused P stays within
+          [p_min, p_max], and at most :attr:`certified_max` in certified cells.
 
         ``window=(rows, cols)`` (slices) computes only ``bayes_fused()[rows, cols]``,
         bit for bit the same values (every rule is cell by cell).
         """
-        return bayes_fuse(self.bayes_sonar.prob(window), self.bayes_sift.prob(window), self.t_o)
+        if self.fusion.bayes == "t_o":
+            return bayes_fuse(self.bayes_sonar.prob(window), self.bayes_sift.prob(window),
+                              self.fusion.t_o)
+        return self._logodds_fused(window)
+
+    def _logodds_fused(self, window) -> np.ndarray:
+        w = (slice(None), slice(None)) if window is None else check_window(window)
+        s, v = self.bayes_sonar, self.bayes_sift
+        # Both grids hold the footprint's evidence where the robot stood (the
+        # mapper certifies all four grids together): it is one source, so it
+        # is taken out of each grid's log-odds and added back once.
+        both = s._certified[w] & v._certified[w]
+        common = np.where(both, s.lo_footprint, 0.0)
+        lo = logodds_fuse(s.log_odds[w], v.log_odds[w], weights=self.fusion.weights,
+                          common=common, bounds=(s.lo_min, s.lo_max))
+        return (1.0 / (1.0 + np.exp(-lo))).astype(np.float32)
 
     def ds_fused(self, window=None) -> tuple[np.ndarray, np.ndarray]:
-        """Dempster's rule between ``ds_sonar`` and ``ds_sift``: ``(masses (H,W,3), K (H,W))``.
+        """``ds_sonar`` and ``ds_sift`` combined by the DS rule ``fusion.ds``: ``(masses, K)``.
 
-        Eqs. (11)–(12) corrected (docs/model.md), via :func:`~fusion.ds_combine`
-        (Yager's rule where the two grids are in total conflict, K = 1).
+        Masses ``(H, W, 3)`` and the conflict K ``(H, W)`` of the combination.
+        "dempster": eqs. (11)–(12) corrected (docs/model.md), via
+        :func:`~fusion.ds_combine` (Yager's rule where the two grids are in
+        total conflict, K = 1). "discounted": each grid's masses discounted by
+        its factor of ``fusion.alphas`` first (:func:`~fusion.discounted_combine`).
         ``window=(rows, cols)`` combines that crop only (same values).
         """
         if window is None:
-            return ds_combine(self.ds_sonar.masses, self.ds_sift.masses)
-        w = check_window(window)
-        return ds_combine(self.ds_sonar.masses[w], self.ds_sift.masses[w])
+            a, b = self.ds_sonar.masses, self.ds_sift.masses
+        else:
+            w = check_window(window)
+            a, b = self.ds_sonar.masses[w], self.ds_sift.masses[w]
+        if self.fusion.ds == "dempster":
+            return ds_combine(a, b)
+        return discounted_combine(a, b, self.fusion.alphas)
 
     def layer(self, name: str, window=None) -> np.ndarray:
         """One entry of :meth:`maps`, computed alone (``window=(rows, cols)``: that crop only).
@@ -395,7 +476,8 @@ class Mapper:
     def maps(self, window=None) -> dict[str, np.ndarray]:
         """Every map as ``(H, W)`` float32 (``window=(rows, cols)``: that crop of each).
 
-        Keys (:data:`MAP_NAMES`): "bayes_sonar", "bayes_sift", "bayes_fused"
+        The fused maps follow the rules of ``fusion``. Keys
+        (:data:`MAP_NAMES`): "bayes_sonar", "bayes_sift", "bayes_fused"
         (P(occupied)); "ds_sonar", "ds_sift", "ds_fused" (BetP(o) = m_o +
         m_oe/2, the paper's Fig. 9); "ds_m_o", "ds_m_e", "ds_m_oe" (masses of
         the fused DS map) and "ds_conflict" (the K of the sonar-vs-SIFT
@@ -403,10 +485,12 @@ class Mapper:
         ``ds_sonar.conflict`` and ``ds_sift.conflict``).
         """
         ps, pf = self.bayes_sonar.prob(window), self.bayes_sift.prob(window)
+        fused = (bayes_fuse(ps, pf, self.fusion.t_o) if self.fusion.bayes == "t_o"
+                 else self._logodds_fused(window))
         return {
             "bayes_sonar": ps,
             "bayes_sift": pf,
-            "bayes_fused": bayes_fuse(ps, pf, self.t_o),
+            "bayes_fused": fused,
             "ds_sonar": self.ds_sonar.pignistic(window),
             "ds_sift": self.ds_sift.pignistic(window),
             **self._ds_layers(self.ds_fused(window)),

@@ -1,17 +1,24 @@
 """How good is a map: scores of a probability grid against a ground-truth occupancy grid.
 
-The metrics are those ``sonarsift reproduce`` and ``sonarsift bench``
-report, computed over the *observed* cells only, so a map is judged on
+The metrics are those ``sonarsift reproduce``, ``sonarsift bench`` and the
+env report, computed over the *observed* cells only, so a map is judged on
 what its sensors saw, and ``coverage`` says how much that was. They are not
 paper equations (the paper compares maps by eye); see ``docs/benchmarks.md``
-for how to read them.
+for how to read them. :func:`map_metrics` scores one map; :func:`score_mapper`
+scores every map variant of a :class:`~fusion.Mapper` the same way.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 
-__all__ = ["map_metrics"]
+__all__ = ["map_metrics", "score_mapper"]
+
+# The map variants of a Mapper are named {method}_{sensors}.
+_METHODS = ("bayes", "ds")
+_SENSORS = ("sonar", "sift", "fused")
 
 # Probabilities are clipped into [P_CLIP, 1 - P_CLIP] for the cross-entropy,
 # so a confident wrong cell costs -log(1e-6) ≈ 13.8 nats, not infinity.
@@ -147,4 +154,88 @@ def map_metrics(
     union = int((pred | y).sum())
     if union:
         out["iou_occupied"] = float((pred & y).sum() / union)
+    return out
+
+
+def _ds_layers(mapper, sensors: str) -> tuple[np.ndarray, np.ndarray]:
+    """DS masses (H, W, 3) and accumulated conflict (H, W) of one DS grid of ``mapper``."""
+    if sensors == "fused":
+        masses, k = mapper.ds_fused()
+        return np.asarray(masses), np.asarray(k)
+    grid = mapper.ds_sonar if sensors == "sonar" else mapper.ds_sift
+    return np.asarray(grid.masses), np.asarray(grid.conflict)
+
+
+def score_mapper(
+    mapper,
+    truth: np.ndarray,
+    *,
+    maps: Mapping[str, np.ndarray] | None = None,
+    sensors: Sequence[str] = _SENSORS,
+    cells: Mapping[str, np.ndarray] | None = None,
+) -> dict[str, dict[str, float]]:
+    """Score every map variant ``{method}_{sensors}`` of a Mapper against the ground truth.
+
+    Each variant gets :func:`map_metrics` over its sensor set's cells, with
+    ``free_space = ~truth``; DS variants add ``mean_ignorance`` (mean m(o,e))
+    and ``mean_conflict`` (mean accumulated conflict K) over the same cells,
+    NaN where there is none.
+
+    Parameters
+    ----------
+    mapper : fusion.Mapper
+    truth : (H, W) bool
+        Ground-truth occupancy on the mapper's grid.
+    maps : mapping, optional
+        ``mapper.maps()`` when the caller has it already (it is computed
+        otherwise); only the variants scored are read.
+    sensors : sequence of str, default ("sonar", "sift", "fused")
+        The sensor sets to score.
+    cells : mapping, optional
+        ``{sensor set: (H, W) bool}``, the cells each sensor set is scored
+        over; it must name every set in ``sensors``. Default
+        ``mapper.observed(sensors)``: a map is judged on what its sensors saw.
+
+    Returns
+    -------
+    dict
+        ``{name: metrics}``, names in the order bayes then ds, each over
+        ``sensors`` in the order given; metrics as :func:`map_metrics`
+        returns them (floats), plus the DS extras.
+
+    Raises
+    ------
+    ValueError
+        An unknown sensor set, ``cells`` missing one, or (from
+        :func:`map_metrics`) masks that do not fit the maps.
+    """
+    sensors = tuple(sensors)
+    if not sensors or any(s not in _SENSORS for s in sensors):
+        raise ValueError(f"score_mapper: sensors must be some of {_SENSORS}, got {sensors!r}")
+    if cells is not None:
+        missing = [s for s in sensors if s not in cells]
+        if missing:
+            raise ValueError(f"score_mapper: cells has no mask for {missing}")
+    truth = np.asarray(truth, dtype=bool)
+    maps = mapper.maps() if maps is None else maps
+    if cells is None:
+        masks = {s: np.asarray(mapper.observed(s), dtype=bool) for s in sensors}
+    else:
+        masks = {s: _bool_grid(cells[s], f"cells[{s!r}]", truth.shape) for s in sensors}
+    out: dict[str, dict[str, float]] = {}
+    for method in _METHODS:
+        for s in sensors:
+            key = f"{method}_{s}"
+            mask = masks[s]
+            m = map_metrics(maps[key], truth, mask, free_space=~truth)
+            entry = {k: float(v) for k, v in m.items()}
+            if method == "ds":
+                masses, k = _ds_layers(mapper, s)
+                if mask.any():
+                    entry["mean_ignorance"] = float(masses[..., 2][mask].mean())
+                    entry["mean_conflict"] = float(k[mask].mean())
+                else:
+                    entry["mean_ignorance"] = float("nan")
+                    entry["mean_conflict"] = float("nan")
+            out[key] = entry
     return out

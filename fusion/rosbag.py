@@ -1,7 +1,7 @@
 """ROS bags in and out: map a robot's ROS 1 or ROS 2 log, and write a drive as a ROS 2 bag.
 
 :func:`read_bag` turns a ROS 1 ``.bag`` file or a ROS 2 bag folder (sqlite3
-or MCAP storage) into a :class:`~fusion.io.Recording`, so a real robot's log
+or MCAP storage) into a :class:`~fusion.recording.Recording`, so a real robot's log
 maps through :func:`fusion.replay` like a recording of the simulator;
 :func:`write_bag` writes a recording as a ROS 2 bag in exactly the
 conventions :func:`read_bag` reads. Both use the ``rosbags`` package (pure
@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from .io import Recording
+from .recording import Recording
 from .types import SonarScan, StereoFrame
 
 __all__ = [
@@ -61,6 +61,7 @@ __all__ = [
     "BAG_ODOM_FRAME",
     "BAG_ODOM_TOPIC",
     "BAG_SETTINGS_TOPIC",
+    "BAG_SONAR_GEOMETRY_KEY",
     "BAG_STEREO_NAMESPACES",
     "BAG_WORLD_FRAME",
     "is_bag",
@@ -77,6 +78,10 @@ BAG_ODOM_TOPIC = "/odom"
 BAG_GROUND_TRUTH_TOPIC = "/ground_truth/pose"
 #: JSON settings of the run (``std_msgs/String``), read back into ``Recording.settings``.
 BAG_SETTINGS_TOPIC = "/sonarsift/settings"
+#: Key under which :func:`write_bag` adds the scans' sonar geometry, in full
+#: precision, to the settings it writes: ``Range`` holds it in float32, and
+#: :func:`read_bag` gives the scans the written values back (and drops the key).
+BAG_SONAR_GEOMETRY_KEY = "sonar_geometry"
 #: Namespaces of the left and right cameras: ``NS/image_rect`` and ``NS/camera_info``.
 BAG_STEREO_NAMESPACES = ("/stereo/left", "/stereo/right")
 _CAMERA_FRAMES = ("left_camera_optical_frame", "right_camera_optical_frame")
@@ -474,10 +479,10 @@ def read_bag(
     Recording
         Scans with world transducer poses, stereo frames (images, intrinsics,
         baseline, world camera poses) and the base frame's trajectory ``[t, x,
-        y, θ]`` (times in seconds of the bag's clock). ``settings`` holds the
-        bag's ``/sonarsift/settings`` if present, a ``sonar_model`` built from
-        the Range messages (under ``"mapper"``) unless those settings carry
-        one, and ``"bag"``: what was read and how many messages were dropped.
+        y, θ]`` (times in seconds of the bag's clock); each scan carries the
+        Range messages' aperture and ranges. ``settings`` holds the bag's
+        ``/sonarsift/settings`` if present, and ``"bag"``: what was read and
+        how many messages were dropped.
 
     Raises
     ------
@@ -599,7 +604,7 @@ def _read(reader, where, kind, sonar, odom, tf, tf_static, cams, settings_topic,
     times = track.stamps / 1e9
     poses = np.column_stack([times, _planar(bpos, bmat)])
     dropped: dict[str, int] = {}
-    scans, model = _scans(where, ranges, track, static, pose_frame, dropped)
+    scans = _scans(where, ranges, track, static, pose_frame, dropped, _written_geometry(settings))
     frames = _frames(where, cams, track, static, pose_frame, dropped) if cams else []
     if not scans and not frames:
         why = ("its sonar readings all fall outside the poses' time span "
@@ -608,11 +613,6 @@ def _read(reader, where, kind, sonar, odom, tf, tf_static, cams, settings_topic,
         if cams and not frames:
             why += "; no stereo pair lies in the poses' time span"
         raise ValueError(f"{where}: no sonar or stereo data to map: {why}")
-    mapper = dict(settings.get("mapper") or {})
-    if model is not None and "sonar_model" not in mapper:
-        mapper["sonar_model"] = model
-    if mapper:
-        settings["mapper"] = mapper
     settings["bag"] = {
         "path": os.path.abspath(os.fspath(reader.paths[0])),
         "format": kind,
@@ -689,10 +689,35 @@ def _quat_from_matrix(mat: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(mat).as_quat()
 
 
-def _scans(where, ranges, track, static, pose_frame, dropped) -> tuple[list[SonarScan], dict]:
-    """Group Range readings into scans with world transducer poses (module docstring)."""
+def _written_geometry(settings: dict) -> tuple[float, float, float] | None:
+    """Return the full-precision ``(aperture, min_range, max_range)`` a writer left, or None.
+
+    :func:`write_bag` writes it under :data:`BAG_SONAR_GEOMETRY_KEY` (taken
+    out of ``settings`` here: it describes the bag's messages, not the run);
+    recordings from before the geometry moved to the scans carry it in
+    ``mapper.sonar_model``, which stays as it is.
+    """
+    got = settings.pop(BAG_SONAR_GEOMETRY_KEY, None)
+    if got is None:
+        mapper = settings.get("mapper")
+        got = mapper.get("sonar_model") if isinstance(mapper, dict) else None
+    if not isinstance(got, dict):
+        return None
+    try:
+        return tuple(float(got[k]) for k in ("aperture", "min_range", "max_range"))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _scans(where, ranges, track, static, pose_frame, dropped, written=None) -> list[SonarScan]:
+    """Group Range readings into scans with world transducer poses (module docstring).
+
+    ``written`` is the writer's full-precision geometry (:func:`_written_geometry`):
+    the scans take it where it rounds to the messages' float32 values, so a
+    bag maps exactly like the recording it was written from.
+    """
     if not ranges:
-        return [], None
+        return []
     params = {(r[3], r[4], r[5]) for r in ranges}
     if len(params) > 1:
         desc = "; ".join(f"field_of_view {a:.6g}, min_range {b:.6g}, max_range {c:.6g}"
@@ -743,13 +768,17 @@ def _scans(where, ranges, track, static, pose_frame, dropped) -> tuple[list[Sona
     if order:
         bounds.append((start, len(order)))
     r_out = np.where(no_echo, rmax, val)
+    geometry = (fov, rmin, rmax)
+    if written is not None and all(np.float32(w) == np.float32(g)
+                                   for w, g in zip(written, geometry, strict=True)):
+        geometry = written
     for a, b in bounds:
         idx = np.asarray(order[a:b])
-        scans.append(SonarScan(ranges=r_out[idx], poses=world[idx], aperture=fov,
-                               min_range=rmin, max_range=rmax,
+        scans.append(SonarScan(ranges=r_out[idx], poses=world[idx], aperture=geometry[0],
+                               min_range=geometry[1], max_range=geometry[2],
                                no_echo=no_echo[idx] | (r_out[idx] >= rmax),
                                time=stamp[idx[-1]] / 1e9))
-    return scans, {"aperture": fov, "min_range": rmin, "max_range": rmax}
+    return scans
 
 
 def _info_at(cam: _Camera, stamp: int, where: str):
@@ -858,7 +887,9 @@ def write_bag(
     (``nav_msgs/Odometry`` ``odom`` -> ``base_link``) and the same transform on
     ``/tf``, ``/tf_static`` (every mount, and ``map`` -> ``odom`` as identity),
     ``/ground_truth/pose`` (``geometry_msgs/PoseStamped`` in ``map``, the
-    recording's poses) and ``/sonarsift/settings`` (the settings as JSON).
+    recording's poses) and ``/sonarsift/settings`` (the settings as JSON, plus
+    the scans' sonar geometry in full precision under
+    :data:`BAG_SONAR_GEOMETRY_KEY`, which ``Range``'s float32 fields round).
     Stamps are the recording's times in nanoseconds. Landmarks are not
     written: ROS has no message for them, and the images they came from are.
 
@@ -978,8 +1009,13 @@ def write_bag(
                    for f, M in zip(_CAMERA_FRAMES, cmounts, strict=True)]
     events.append((t0, 0, "/tf_static", T["tf2_msgs/msg/TFMessage"](transforms=static),
                    "tf2_msgs/msg/TFMessage"))
+    settings = dict(rec.settings)
+    geometries = {(s.aperture, s.min_range, s.max_range) for s in rec.scans}
+    if len(geometries) == 1:
+        settings[BAG_SONAR_GEOMETRY_KEY] = dict(zip(("aperture", "min_range", "max_range"),
+                                                    geometries.pop(), strict=True))
     events.append((t0, 0, BAG_SETTINGS_TOPIC,
-                   T[_STRING](data=json.dumps(rec.settings, sort_keys=True)), _STRING))
+                   T[_STRING](data=json.dumps(settings, sort_keys=True)), _STRING))
     cov = np.zeros(36)
     zero_twist = T["geometry_msgs/msg/TwistWithCovariance"](
         twist=T["geometry_msgs/msg/Twist"](linear=Vec(x=0.0, y=0.0, z=0.0),

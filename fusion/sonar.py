@@ -7,6 +7,10 @@ once (:func:`scan_evidence`, :func:`apply_scan`); each grid applies it with its
 own update. Work per beam is over the beam's bounding box clipped to the grid
 (never wrapped), so its cost grows with the beam's area, not with the grid.
 
+The beam geometry (aperture Ψ, blind zone μ, R_max) is the sonar's and comes
+with its readings (:class:`~fusion.SonarScan`, or keyword arguments for one
+reading); :class:`SonarModel` holds only how a reading becomes evidence.
+
 The hot loops are numba kernels compiled with ``cache=True``; see
 :func:`fusion.numba_cache.cached_njit` for what happens on a read-only install
 (``fusion.sonar.cached_njit`` is the same function).
@@ -15,46 +19,68 @@ The hot loops are numba kernels compiled with ``cache=True``; see
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .numba_cache import cached_njit
-from .types import CellEvidence, GridSpec, SonarScan
+from .types import CellEvidence, GridSpec, SonarScan, check_sonar_geometry
 
 __all__ = [
     "BeamEvidence",
     "SonarModel",
     "apply_scan",
     "beam_bbox",
+    "bin_scan",
     "cached_njit",
     "scan_evidence",
     "sonar_evidence",
     "sonar_evidence_dense",
 ]
 
+#: The inverse models a :class:`SonarModel` can use.
+INVERSE_MODELS = ("paper", "calibrated")
+
 #: Cells closer than this to the transducer (metres) are untouched: the bearing
 #: of a cell centre on top of the sensor is undefined (the δ = 0 case).
 DELTA_MIN = 1e-9
 
 
+class _BeamParams(NamedTuple):
+    """Scalars the kernels take, in the order of their arguments.
+
+    Built by :meth:`SonarModel._params`: the beam geometry (``half``, ``mu``,
+    ``rmax``) from the reading's sonar, the rest from the model. Every entry
+    kernel takes all of them, so a Python caller passes ``*params`` and a new
+    model setting is one more field here and one more kernel argument.
+    """
+
+    half: float  # Ψ/2, radians
+    eps: float  # effective ε on the grid (SonarModel.epsilon_for)
+    mu: float  # blind zone μ
+    rmax: float  # R_max
+    m_max: float
+    r_ref: float
+    free_mode: int  # 1: a no-echo reading clears to R_max ("free"); 0: skipped
+    w_ne: float  # no_echo_weight
+
+
 @dataclass(frozen=True)
 class SonarModel:
-    """Parameters of the sonar inverse model (eqs. (1)–(3), corrected; docs/model.md).
+    """Settings of the sonar inverse model (eqs. (1)–(3), corrected; docs/model.md).
+
+    Only how readings become evidence: the sonar's own geometry (aperture
+    Ψ, blind zone μ, maximum range R_max) is the hardware's, carried by each
+    :class:`~fusion.SonarScan` (and passed to :func:`sonar_evidence` for a
+    single reading), so one model maps any sonar.
 
     Parameters
     ----------
-    aperture : float
-        Full beam aperture Ψ, radians, in (0, π). Default 25°.
     epsilon : float
         Range tolerance ε, metres (> 0): the occupied band is [r − ε, r + ε].
         On a grid coarser than ε the band is widened to one cell
         (ε_eff = max(ε, resolution)), else it could fall between cell centres.
-    min_range : float
-        Blind zone μ, metres (≥ 0): cells with δ < μ are untouched and
-        readings r < μ are invalid and skipped.
-    max_range : float
-        R_max, metres (> μ). Readings r ≥ R_max count as "no echo".
     m_max : float
         Cap on evidence, in (0, 1): Φ_o, Φ_e are clipped to [0, m_max], which
         keeps Dempster's rule away from total conflict.
@@ -68,35 +94,52 @@ class SonarModel:
         free-space-only update out to R_max scaled by ``no_echo_weight``.
     no_echo_weight : float
         Scale of the free evidence of a no-echo reading, in (0, 1].
+    inverse : {"paper", "calibrated"}, default "paper"
+        Which inverse model turns a reading into evidence: the paper's
+        eqs. (1)–(3) (corrected) with ``epsilon``, ``r_ref`` and
+        ``no_echo_weight``; or a measured table of P(occupied | range,
+        bearing, offset) (:mod:`fusion.calibration`), which ignores those
+        three (``m_max`` caps both; ``no_echo`` still decides whether no-echo
+        readings are used, through the table's own no-echo bin).
+    calibration : SonarCalibration or dict, optional
+        The table of ``inverse="calibrated"``; default the one shipped with
+        the package (:func:`fusion.calibration.default_sonar_calibration`).
     """
 
-    aperture: float = math.radians(25.0)
     epsilon: float = 0.1
-    min_range: float = 0.1
-    max_range: float = 5.0
     m_max: float = 0.98
     r_ref: float = 1.0
     no_echo: str = "skip"
     no_echo_weight: float = 0.5
+    inverse: str = "paper"
+    calibration: Any = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("aperture", "epsilon", "min_range", "max_range", "m_max", "r_ref",
-                     "no_echo_weight"):
+        if self.inverse not in INVERSE_MODELS:
+            raise ValueError(f"SonarModel.inverse must be one of {', '.join(INVERSE_MODELS)}, "
+                             f"got {self.inverse!r}")
+        if self.calibration is not None:
+            from .calibration import SonarCalibration
+
+            cal = self.calibration
+            if isinstance(cal, dict):
+                cal = SonarCalibration.from_dict(cal, "SonarModel.calibration")
+            if not isinstance(cal, SonarCalibration):
+                raise ValueError("SonarModel.calibration must be a SonarCalibration, got "
+                                 f"{type(cal).__name__}")
+            if self.inverse != "calibrated":
+                raise ValueError("SonarModel.calibration is given but inverse is "
+                                 f"{self.inverse!r}; use inverse='calibrated'")
+            object.__setattr__(self, "calibration", cal)
+        for name in ("epsilon", "m_max", "r_ref", "no_echo_weight"):
             value = getattr(self, name)
             if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(
                 value
             ):
                 raise ValueError(f"SonarModel.{name} must be a finite number, got {value!r}")
             object.__setattr__(self, name, float(value))
-        if not 0.0 < self.aperture < math.pi:
-            raise ValueError(f"SonarModel.aperture must be in (0, pi) radians, got {self.aperture}")
         if not self.epsilon > 0.0:
             raise ValueError(f"SonarModel.epsilon must be > 0, got {self.epsilon}")
-        if not 0.0 <= self.min_range < self.max_range:
-            raise ValueError(
-                "SonarModel needs 0 <= min_range < max_range, got "
-                f"{self.min_range}, {self.max_range}"
-            )
         if not 0.0 < self.m_max < 1.0:
             raise ValueError(f"SonarModel.m_max must be in (0, 1), got {self.m_max}")
         if not self.r_ref > 0.0:
@@ -108,27 +151,63 @@ class SonarModel:
                 f"SonarModel.no_echo_weight must be in (0, 1], got {self.no_echo_weight}"
             )
 
-    @classmethod
-    def from_scan(cls, scan: SonarScan, **overrides) -> SonarModel:
-        """Build a model with the scan's aperture, minimum and maximum range (rest default)."""
-        kw = dict(aperture=scan.aperture, min_range=scan.min_range, max_range=scan.max_range)
-        kw.update(overrides)
-        return cls(**kw)
-
     def epsilon_for(self, spec: GridSpec) -> float:
         """Return the effective ε on ``spec``: at least one cell (docs/model.md)."""
         return max(self.epsilon, spec.resolution)
 
-    def _params(self, spec: GridSpec) -> tuple:
-        return (
-            0.5 * self.aperture,
-            self.epsilon_for(spec),
-            self.min_range,
-            self.max_range,
-            self.m_max,
-            self.r_ref,
-            1 if self.no_echo == "free" else 0,
-            self.no_echo_weight,
+    def table(self):
+        """Return the :class:`~fusion.calibration.SonarCalibration` in use (None for "paper")."""
+        if self.inverse != "calibrated":
+            return None
+        if self.calibration is not None:
+            return self.calibration
+        from .calibration import default_sonar_calibration
+
+        return default_sonar_calibration()
+
+    def to_dict(self) -> dict:
+        """JSON-able settings; a custom table is included whole, the shipped one by name."""
+        out = {k: getattr(self, k) for k in ("epsilon", "m_max", "r_ref", "no_echo",
+                                              "no_echo_weight", "inverse")}
+        if self.calibration is not None:
+            out["calibration"] = self.calibration.to_dict()
+        return out
+
+    def _table_arrays(self, aperture: float, min_range: float, max_range: float):
+        """``(bins, Φ_o, Φ_e)`` of the table, checked against the sonar's geometry."""
+        cal = self.table()
+        for name, have, want in (("aperture", aperture, cal.aperture),
+                                 ("min_range", min_range, cal.min_range),
+                                 ("max_range", max_range, cal.max_range)):
+            if not math.isclose(have, want, rel_tol=1e-6, abs_tol=1e-9):
+                raise ValueError(
+                    f"the sonar's {name} is {have:g} but the calibration table was measured "
+                    f"with {want:g}: measure one for this sonar (sonarsift calibrate) or use "
+                    "SonarModel(inverse='paper')")
+        cached = getattr(self, "_tables", None)
+        if cached is None or cached[0] is not cal:
+            phi_o, phi_e = cal.evidence(self.m_max)
+            cached = (cal, cal.bins, np.ascontiguousarray(phi_o, np.float32),
+                      np.ascontiguousarray(phi_e, np.float32))
+            object.__setattr__(self, "_tables", cached)
+        return cached[1:]
+
+    def _params(self, spec: GridSpec, aperture: float, min_range: float,
+                max_range: float) -> _BeamParams:
+        """Kernel parameters of this model on ``spec`` for a sonar of the given geometry.
+
+        The geometry is taken as checked (a ``SonarScan``'s, or
+        :func:`~fusion.types.check_sonar_geometry`'s output).
+        """
+        return _BeamParams(
+            half=0.5 * aperture,
+            eps=self.epsilon_for(spec),
+            mu=min_range,
+            rmax=max_range,
+            m_max=self.m_max,
+            r_ref=self.r_ref,
+            free_mode=1 if self.no_echo == "free" else 0,
+            w_ne=self.no_echo_weight,
         )
 
 
@@ -358,7 +437,7 @@ def _row_cols(i, xs, ys, c, s, tan_half, r_far, ox, oy, res, bc0, bc1):
 
 
 @cached_njit
-def _scan_capacity(poses, ranges, echo, half, eps, mu, rmax, r_ref, free_mode, w_ne,
+def _scan_capacity(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
                    ox, oy, res, rows, cols):
     """Count the candidate cells of a scan: an upper bound on its evidence entries."""
     total = 0
@@ -421,6 +500,136 @@ def _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mo
     return n_out
 
 
+# ---------------------------------------------------- measured (table) inverse model
+#
+# A calibrated model (fusion.calibration) bins each (reading, cell) pair by the
+# echo range r, the bearing q = |φ|/(Ψ/2) and the offset u = δ − r, and looks
+# its evidence up per bin. The same kernels count the bins when fitting, so the
+# binning that was measured is exactly the binning that is applied.
+
+
+@cached_njit
+def _bin_of(edges, x):
+    """Index ``i`` with ``edges[i] <= x < edges[i+1]``; -1 below, ``len-1`` at or above the top."""
+    n = edges.shape[0]
+    if x < edges[0]:
+        return -1
+    if x >= edges[n - 1]:
+        return n - 1
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if edges[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@cached_njit
+def _table_setup(r, echo, mu, rmax, use_no_echo, r_edges, u_top):
+    """Per-beam ``(use, range bin, r used for offsets, r_far)`` of the table model.
+
+    An echo outside the range edges or below μ is not used; a no-echo reading
+    (or r ≥ R_max) is binned as r = R_max in the extra last range bin, when
+    ``use_no_echo``.
+    """
+    n_r = r_edges.shape[0] - 1
+    if echo and r < rmax:
+        if r < mu:
+            return False, 0, 0.0, 0.0
+        rb = _bin_of(r_edges, r)
+        if rb < 0 or rb >= n_r:
+            return False, 0, 0.0, 0.0
+        return True, rb, r, min(r + u_top, rmax)
+    if not use_no_echo:
+        return False, 0, 0.0, 0.0
+    return True, n_r, rmax, rmax
+
+
+@cached_njit
+def _table_bins(dx, dy, c, s, r, r_far, half, tan_half, mu, q_edges, u_edges):
+    """Bearing and offset bins ``(qb, ub)`` of a cell centre at (dx, dy); ``(-1, -1)`` outside."""
+    d2 = dx * dx + dy * dy
+    if d2 > r_far * r_far or d2 < mu * mu or d2 < DELTA_MIN * DELTA_MIN:
+        return -1, -1
+    along = dx * c + dy * s
+    if along <= 0.0:
+        return -1, -1
+    cross = dy * c - dx * s
+    if abs(cross) > along * tan_half * 1.000001 + 1e-12:
+        return -1, -1
+    phi = math.atan2(cross, along)
+    if abs(phi) > half:
+        return -1, -1
+    n_q = q_edges.shape[0] - 1
+    qb = _bin_of(q_edges, abs(phi) / half)
+    if qb >= n_q:
+        qb = n_q - 1
+    n_u = u_edges.shape[0] - 1
+    ub = _bin_of(u_edges, math.sqrt(d2) - r)
+    if ub >= n_u:
+        return -1, -1
+    if ub < 0:
+        ub = 0
+    return qb, ub
+
+
+@cached_njit
+def _table_pass(poses, ranges, echo, half, mu, rmax, use_no_echo, r_edges, q_edges, u_edges,
+                tab_o, tab_e, truth, ox, oy, res, rows, cols, mode, out_idx, out_o, out_e,
+                counts, occupied):
+    """One pass over a scan's cones with the table model; return the number of entries.
+
+    ``mode`` 0 counts candidate cells (an upper bound for the outputs); 1 writes
+    the evidence entries (flat index, Φ_o, Φ_e, beam after beam); 2 adds each
+    (bin, ``truth`` occupied) sample to ``counts`` and ``occupied``.
+    """
+    n_out = 0
+    tan_half = math.tan(half)
+    u_top = u_edges[u_edges.shape[0] - 1]
+    for n in range(ranges.shape[0]):
+        use, rb, r, r_far = _table_setup(ranges[n], echo[n], mu, rmax, use_no_echo, r_edges,
+                                         u_top)
+        if not use:
+            continue
+        xs = poses[n, 0]
+        ys = poses[n, 1]
+        th = poses[n, 2]
+        br0, br1, bc0, bc1 = beam_bbox(xs, ys, th, r_far, half, ox, oy, res, rows, cols)
+        c = math.cos(th)
+        s = math.sin(th)
+        for i in range(br0, br1 + 1):
+            dy = oy + (i + 0.5) * res - ys
+            j0, j1 = _row_cols(i, xs, ys, c, s, tan_half, r_far, ox, oy, res, bc0, bc1)
+            if mode == 0:
+                if j1 >= j0:
+                    n_out += j1 - j0 + 1
+                continue
+            for j in range(j0, j1 + 1):
+                dx = ox + (j + 0.5) * res - xs
+                qb, ub = _table_bins(dx, dy, c, s, r, r_far, half, tan_half, mu, q_edges,
+                                     u_edges)
+                if qb < 0:
+                    continue
+                if mode == 2:
+                    counts[rb, qb, ub] += 1.0
+                    if truth[i, j]:
+                        occupied[rb, qb, ub] += 1.0
+                    n_out += 1
+                    continue
+                po = tab_o[rb, qb, ub]
+                pe = tab_e[rb, qb, ub]
+                if po == 0.0 and pe == 0.0:
+                    continue
+                out_idx[n_out] = i * cols + j
+                out_o[n_out] = po
+                out_e[n_out] = pe
+                n_out += 1
+    return n_out
+
+
 # --------------------------------------------------------------------------- Python API
 
 
@@ -431,8 +640,39 @@ def _check_reading(r: float, name: str = "range") -> float:
     return r
 
 
+def _check_pose(pose) -> np.ndarray:
+    p = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"sonar pose must be three finite numbers (x, y, theta), got {pose!r}")
+    return p
+
+
+def _check_model(model) -> SonarModel:
+    if not isinstance(model, SonarModel):
+        raise ValueError(f"expected a SonarModel, got {type(model).__name__}")
+    return model
+
+
+def _table_beam(model: SonarModel, p: np.ndarray, r: float, no_echo: bool, geometry,
+                spec: GridSpec) -> BeamEvidence:
+    """:func:`sonar_evidence` of the table model: the one-reading scan, in its window."""
+    index, phi_o, phi_e = _table_scan(model, p[None, :].copy(), np.array([r]),
+                                      np.array([not no_echo]), *geometry, spec)
+    empty = np.zeros((0, 0), np.float32)
+    if index.size == 0:
+        return BeamEvidence(0, 0, empty, empty.copy())
+    rows_i, cols_i = np.divmod(index, spec.shape[1])
+    r0, c0 = int(rows_i.min()), int(cols_i.min())
+    out_o = np.zeros((int(rows_i.max()) - r0 + 1, int(cols_i.max()) - c0 + 1), np.float32)
+    out_e = np.zeros_like(out_o)
+    out_o[rows_i - r0, cols_i - c0] = phi_o
+    out_e[rows_i - r0, cols_i - c0] = phi_e
+    return BeamEvidence(r0, c0, out_o, out_e)
+
+
 def sonar_evidence(
-    model: SonarModel, pose, r: float, no_echo: bool, spec: GridSpec
+    model: SonarModel, pose, r: float, no_echo: bool, spec: GridSpec, *,
+    aperture: float, min_range: float, max_range: float,
 ) -> BeamEvidence:
     """Evidence of one sonar reading over its footprint (eqs. (1)–(3), corrected).
 
@@ -457,7 +697,7 @@ def sonar_evidence(
     Parameters
     ----------
     model : SonarModel
-        Sensor parameters.
+        Inverse-model settings.
     pose : array_like, shape (3,)
         Transducer ``(x, y, θ)``, world frame. May lie off the grid: the beam
         is clipped to the grid, never wrapped.
@@ -467,6 +707,11 @@ def sonar_evidence(
         The reading got no echo.
     spec : GridSpec
         Grid geometry.
+    aperture, min_range, max_range : float
+        The sonar's geometry, keyword-only and named as in
+        :class:`~fusion.SonarScan` (whose fields they are for a reading of a
+        scan): full aperture Ψ in (0, π) radians, blind zone μ ≥ 0 and
+        R_max > μ, metres.
 
     Returns
     -------
@@ -476,55 +721,60 @@ def sonar_evidence(
     Raises
     ------
     ValueError
-        If ``pose`` is not three finite numbers, or an echo reading's ``r`` is
-        NaN, infinite or negative.
+        If ``model`` is not a SonarModel, ``pose`` is not three finite
+        numbers, the geometry is out of range
+        (:func:`~fusion.types.check_sonar_geometry`), or an echo reading's
+        ``r`` is NaN, infinite or negative.
     """
-    p = np.asarray(pose, dtype=np.float64).reshape(-1)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"sonar pose must be three finite numbers (x, y, theta), got {pose!r}")
+    model = _check_model(model)
+    p = _check_pose(pose)
+    geometry = check_sonar_geometry(aperture, min_range, max_range, owner="sonar_evidence")
     no_echo = bool(no_echo)
     r = 0.0 if no_echo else _check_reading(r)
-    half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne = model._params(spec)
+    if model.inverse == "calibrated":
+        return _table_beam(model, p, r, no_echo, geometry, spec)
+    prm = model._params(spec, *geometry)
     echo = not no_echo
-    use, _, r_far, *_ = _beam_setup(r, echo, eps, mu, rmax, r_ref, free_mode, w_ne)
+    use, _, r_far, *_ = _beam_setup(r, echo, prm.eps, prm.mu, prm.rmax, prm.r_ref,
+                                    prm.free_mode, prm.w_ne)
     empty = np.zeros((0, 0), np.float32)
     if not use:
         return BeamEvidence(0, 0, empty, empty.copy())
     ox, oy = spec.origin
     rows, cols = spec.shape
-    r0, r1, c0, c1 = beam_bbox(p[0], p[1], p[2], r_far, half, ox, oy, spec.resolution,
+    r0, r1, c0, c1 = beam_bbox(p[0], p[1], p[2], r_far, prm.half, ox, oy, spec.resolution,
                                 rows, cols)
     if r0 > r1:
         return BeamEvidence(0, 0, empty, empty.copy())
     out_o = np.zeros((r1 - r0 + 1, c1 - c0 + 1), np.float32)
     out_e = np.zeros_like(out_o)
-    _beam_kernel(p[0], p[1], p[2], r, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
-                 ox, oy, spec.resolution, r0, c0, out_o, out_e)
+    _beam_kernel(p[0], p[1], p[2], r, echo, *prm, ox, oy, spec.resolution, r0, c0, out_o, out_e)
     return BeamEvidence(int(r0), int(c0), out_o, out_e)
 
 
 def sonar_evidence_dense(
-    model: SonarModel, pose, r: float, no_echo: bool, spec: GridSpec
+    model: SonarModel, pose, r: float, no_echo: bool, spec: GridSpec, *,
+    aperture: float, min_range: float, max_range: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Evaluate the same model with numpy over the whole grid (the reference).
 
     A straightforward vectorized transcription of eqs. (1)–(3) (docs/model.md),
     independent of the numba kernels; used by the tests as a second
     computation and by ``benchmarks/bench_fusion.py`` as the speed reference.
-    Same edge-case rules as :func:`sonar_evidence`.
+    Same arguments and edge-case rules as :func:`sonar_evidence`.
 
     Returns
     -------
     phi_o, phi_e : (H, W) float32
     """
-    p = np.asarray(pose, dtype=np.float64).reshape(-1)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"sonar pose must be three finite numbers (x, y, theta), got {pose!r}")
+    model = _check_model(model)
+    p = _check_pose(pose)
+    aperture, mu, rmax = check_sonar_geometry(aperture, min_range, max_range,
+                                              owner="sonar_evidence_dense")
     no_echo = bool(no_echo)
     r = 0.0 if no_echo else _check_reading(r)
-    half = 0.5 * model.aperture
+    half = 0.5 * aperture
     eps = model.epsilon_for(spec)
-    mu, rmax = model.min_range, model.max_range
     zero = np.zeros(spec.shape, np.float32)
     echo = (not no_echo) and r < rmax
     if echo and r < mu:
@@ -574,6 +824,52 @@ def _scan_arrays(scan: SonarScan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.ascontiguousarray(scan.poses, dtype=np.float64), ranges, echo
 
 
+_NO_TRUTH = np.zeros((1, 1), np.bool_)
+_NO_COUNTS = np.zeros((1, 1, 1))
+
+
+def _table_scan(model: SonarModel, poses, ranges, echo, aperture, min_range, max_range,
+                spec: GridSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`scan_evidence` of the table model."""
+    bins, tab_o, tab_e = model._table_arrays(aperture, min_range, max_range)
+    ox, oy = spec.origin
+    rows, cols = spec.shape
+    args = (poses, ranges, echo, 0.5 * aperture, min_range, max_range,
+            model.no_echo == "free", bins.range_edges, bins.bearing_edges, bins.offset_edges,
+            tab_o, tab_e, _NO_TRUTH, float(ox), float(oy), float(spec.resolution), rows, cols)
+    none_i = np.zeros(0, np.int64)
+    none_f = np.zeros(0, np.float32)
+    cap = _table_pass(*args, 0, none_i, none_f, none_f, _NO_COUNTS, _NO_COUNTS)
+    index = np.empty(cap, np.int64)
+    phi_o = np.empty(cap, np.float32)
+    phi_e = np.empty(cap, np.float32)
+    n = _table_pass(*args, 1, index, phi_o, phi_e, _NO_COUNTS, _NO_COUNTS)
+    return index[:n], phi_o[:n], phi_e[:n]
+
+
+def bin_scan(scan: SonarScan, truth, spec: GridSpec, bins, counts: np.ndarray,
+             occupied: np.ndarray) -> int:
+    """Add a scan's (bin, occupied) samples to ``counts`` and ``occupied``; return how many.
+
+    The binning of the table inverse model (``SonarModel(inverse="calibrated")``):
+    for every reading (no-echo ones in the extra range bin) and every cell
+    centre of its cone with a binned offset, one sample in its
+    ``(range, bearing, offset)`` bin, occupied when ``truth`` is. Used by
+    :func:`fusion.calibration.accumulate_sonar` to fit a table.
+    """
+    poses, ranges, echo = _scan_arrays(scan)
+    ox, oy = spec.origin
+    rows, cols = spec.shape
+    none_i = np.zeros(0, np.int64)
+    none_f = np.zeros(0, np.float32)
+    tab = np.zeros((1, 1, 1), np.float32)
+    return int(_table_pass(poses, ranges, echo, 0.5 * scan.aperture, scan.min_range,
+                           scan.max_range, True, bins.range_edges, bins.bearing_edges,
+                           bins.offset_edges, tab, tab, truth, float(ox), float(oy),
+                           float(spec.resolution), rows, cols, 2, none_i, none_f, none_f,
+                           counts, occupied))
+
+
 def scan_evidence(
     scan: SonarScan, model: SonarModel | None, spec: GridSpec
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -588,9 +884,10 @@ def scan_evidence(
     Parameters
     ----------
     scan : SonarScan
-        The readings; validated as a whole first.
+        The readings and the sonar's geometry (``aperture``, ``min_range``,
+        ``max_range``); validated as a whole first.
     model : SonarModel or None
-        ``None`` uses :meth:`SonarModel.from_scan`.
+        Inverse-model settings; ``None`` uses ``SonarModel()``.
     spec : GridSpec
         Grid geometry.
 
@@ -604,24 +901,25 @@ def scan_evidence(
     Raises
     ------
     ValueError
-        If ``scan`` is not a SonarScan or an echo reading's range is NaN,
-        infinite or negative.
+        If ``scan`` is not a SonarScan, ``model`` not a SonarModel, or an
+        echo reading's range is NaN, infinite or negative.
     """
-    if model is None:
-        model = SonarModel.from_scan(scan)
+    model = SonarModel() if model is None else _check_model(model)
     if not isinstance(spec, GridSpec):
         raise ValueError(f"scan_evidence needs a GridSpec, got {type(spec).__name__}")
     poses, ranges, echo = _scan_arrays(scan)
-    half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne = model._params(spec)
+    if model.inverse == "calibrated":
+        return _table_scan(model, poses, ranges, echo, scan.aperture, scan.min_range,
+                           scan.max_range, spec)
+    prm = model._params(spec, scan.aperture, scan.min_range, scan.max_range)
     ox, oy = spec.origin
     rows, cols = spec.shape
-    cap = _scan_capacity(poses, ranges, echo, half, eps, mu, rmax, r_ref, free_mode, w_ne,
-                         ox, oy, spec.resolution, rows, cols)
+    grid = (ox, oy, spec.resolution, rows, cols)
+    cap = _scan_capacity(poses, ranges, echo, *prm, *grid)
     index = np.empty(cap, np.int64)
     phi_o = np.empty(cap, np.float32)
     phi_e = np.empty(cap, np.float32)
-    n = _scan_kernel(poses, ranges, echo, half, eps, mu, rmax, m_max, r_ref, free_mode, w_ne,
-                     ox, oy, spec.resolution, rows, cols, index, phi_o, phi_e)
+    n = _scan_kernel(poses, ranges, echo, *prm, *grid, index, phi_o, phi_e)
     return index[:n], phi_o[:n], phi_e[:n]
 
 
@@ -635,12 +933,12 @@ def apply_scan(
 ) -> int:
     """Apply one scan to a :class:`~fusion.BayesGrid` and/or a :class:`~fusion.DSGrid`.
 
-    The evidence is computed once (:func:`scan_evidence`) and each grid
-    applies it with its own ``update_sequence``: the Bayes log-odds update
-    with P_s = ½ + ½(Φ_o − Φ_e), and Dempster's rule, eqs. (11)–(12)
-    corrected, with the skip rule at total conflict. The whole scan is
-    validated before any grid changes. ``model=None`` uses
-    :meth:`SonarModel.from_scan`.
+    The evidence is computed once (:func:`scan_evidence`: the beam geometry
+    from the scan, the rest from ``model``, ``None`` for ``SonarModel()``)
+    and each grid applies it with its own ``update_sequence``: the Bayes
+    log-odds update with P_s = ½ + ½(Φ_o − Φ_e), and Dempster's rule, eqs.
+    (11)–(12) corrected, with the skip rule at total conflict. The whole
+    scan is validated before any grid changes.
 
     Returns
     -------
@@ -650,7 +948,8 @@ def apply_scan(
     Raises
     ------
     ValueError
-        A bad scan (see :func:`scan_evidence`) or a grid on another ``spec``.
+        A bad scan or model (see :func:`scan_evidence`) or a grid on another
+        ``spec``.
     """
     for g in (bayes, ds):
         if g is not None and g.spec != spec:

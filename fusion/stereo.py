@@ -6,11 +6,18 @@ stereo landmarks") states the model followed here:
 1. Detect and describe with ``cv2.SIFT_create`` on both images (grayscale).
 2. Match left to right by brute-force L2 nearest neighbours (the two nearest
    of every left descriptor, as ``cv2.BFMatcher.knnMatch(k=2)`` gives them,
-   from one BLAS product) and Lowe's ratio test.
+   from one BLAS product) and Lowe's ratio test, optionally among the right
+   keypoints the rectified geometry allows only (``epipolar_search``); keep
+   mutual best matches (``cross_check``) and one left keypoint per right one
+   (``uniqueness``).
 3. Gate each match by the epipolar row difference ``|v_L - v_R|``, the
    disparity bounds ``d_min <= d <= d_max`` (``d = u_L - u_R``), the depth
    ``Z <= z_max`` and the world height band ``z_lo <= z_w <= z_hi`` (features a
-   ground robot can hit).
+   ground robot can hit), then by the dense epipolar patch check
+   (``patch_check``): the match must be the unique peak of the normalised
+   cross-correlation of its left patch along the right image's rows over the
+   disparity range, which rejects matches on textures repeating along the
+   epipolar line.
 4. Triangulate with the rectified pinhole model, ``Z = f_x b / d``,
    ``X = (u_L - c_x) Z / f_x``, ``Y = (v - c_y) Z / f_y`` (the disparity is
    measured along x, so depth uses ``f_x``), and propagate pixel noise through
@@ -42,6 +49,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .raycast import ray_cells
 from .types import CellEvidence, GridSpec, Landmarks, StereoFrame
 
 __all__ = [
@@ -62,6 +70,10 @@ _ROTATION_TOL = 1e-6
 # still gives a finite Mahalanobis distance; 1e-12 m² is (1 µm)², far below
 # any grid resolution.
 _COV_JITTER = 1e-12
+
+#: What :func:`ratio_matches` does with a right keypoint kept by several left
+#: ones (``StereoConfig.uniqueness``): keep the closest, drop all, keep all.
+UNIQUENESS_RULES = ("best", "drop", "off")
 
 
 @dataclass(frozen=True)
@@ -123,6 +135,57 @@ class StereoConfig:
     parallel : bool, default True
         Run SIFT on the left image in a worker thread while the calling
         thread does the right one (same result, less wall time).
+    epipolar_search : bool, default False
+        Run the ratio test only among the right keypoints the rectified
+        geometry allows each left one (``|v_L - v_R| <= max_row_diff`` and
+        ``d_min <= u_L - u_R <= d_max``), a lone candidate being kept: the
+        ratio test then asks whether the match is unique along its epipolar
+        line. Off by default because it was worse in every scene family
+        (``python -m sonarsift.benchmarks.study_stereo_phantoms --part
+        gates``): with the keypoint cap the true partner is often not among
+        the right keypoints, and among the two or three the band leaves, a
+        wrong one passes the ratio test far more often than among all of
+        them. The ratio test over the whole image also rejects a descriptor
+        that looks like something elsewhere, which is what generic features
+        (and periodic ones) do.
+    cross_check : bool, default True
+        Left-right consistency: keep a match only if the left keypoint is
+        also the right keypoint's nearest left descriptor (among the left
+        keypoints its geometry allows, with ``epipolar_search``): mutual
+        best matches only. It removes a look-alike claimed by a left
+        keypoint whose own partner was not detected.
+    uniqueness : {"best", "drop", "off"}, default "best"
+        What to do when several left keypoints keep the same right one:
+        keep the closest (``"best"``), drop them all (``"drop"``) or keep
+        them all (``"off"``). ``"best"`` because a right keypoint claimed
+        twice is mostly a true match plus a left keypoint whose partner the
+        right image's keypoint cap did not keep, or one location described
+        at two orientations; the closest claimant is the true one in both
+        cases, and the ambiguity of periodic textures is the patch check's
+        job. Implied by ``cross_check`` (a right keypoint has one nearest
+        left keypoint).
+    patch_check : int, default 5
+        Half-size, pixels, of the patch of the dense epipolar check; 0 turns
+        it off. The ``(2h+1)²`` left patch around each match is correlated
+        (zero-mean normalised cross-correlation) with the right image at
+        every integer disparity in ``[d_min, d_max]``; the match is kept if
+        the correlation peaks at its disparity (within 1.5 px) and no other
+        peak comes within ``patch_margin``. On a texture that repeats along
+        the epipolar line (checker, stripes) a copy a period away in the
+        right image can match the descriptor better than the true partner,
+        or the true partner may not be a keypoint at all; the dense search
+        sees both peaks and drops the ambiguous match. A flat patch grows
+        (``2h+1``, ``4h+3``, ... up to 15) and fails if flat at every size;
+        a patch that leaves the image passes unjudged. Chosen with the
+        study's ``--part patch`` over the office and seeds 0, 3, 4, 5 of
+        every family: 5 px with a margin of 0.1 removes most wrong matches on
+        periodic panels and keeps most landmarks elsewhere; the cost is one
+        ``cv2.matchTemplate`` per surviving match.
+    patch_margin : float, default 0.1
+        How far every other correlation peak must stay below the match's,
+        in ``[0, 2)``. 0 tests the peak's position only; larger values drop
+        more ambiguous matches on periodic panels and more good ones
+        elsewhere (the study's ``--part patch`` prints both).
 
     Raises
     ------
@@ -148,6 +211,11 @@ class StereoConfig:
     footprint_sigmas: float = 3.0
     free_stop_sigmas: float = 2.0
     parallel: bool = True
+    epipolar_search: bool = False
+    cross_check: bool = True
+    uniqueness: str = "best"
+    patch_check: int = 5
+    patch_margin: float = 0.1
 
     def __post_init__(self) -> None:
         def positive(name: str) -> float:
@@ -204,6 +272,28 @@ class StereoConfig:
                 f"got {self.octave_layers!r}"
             )
         object.__setattr__(self, "octave_layers", int(self.octave_layers))
+        for name in ("epipolar_search", "cross_check"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(
+                    f"StereoConfig.{name} must be a bool, got {getattr(self, name)!r}"
+                )
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        if self.uniqueness not in UNIQUENESS_RULES:
+            raise ValueError(
+                f"StereoConfig.uniqueness must be one of {', '.join(UNIQUENESS_RULES)}, "
+                f"got {self.uniqueness!r}"
+            )
+        if (isinstance(self.patch_check, bool) or int(self.patch_check) != self.patch_check
+                or not 0 <= self.patch_check <= 16):
+            raise ValueError(
+                f"StereoConfig.patch_check must be an integer in [0, 16] (0: off), "
+                f"got {self.patch_check!r}"
+            )
+        object.__setattr__(self, "patch_check", int(self.patch_check))
+        if not (math.isfinite(self.patch_margin) and 0 <= self.patch_margin < 2):
+            raise ValueError(
+                f"StereoConfig.patch_margin must be in [0, 2), got {self.patch_margin!r}"
+            )
 
 
 _DEFAULT = StereoConfig()
@@ -257,26 +347,71 @@ def _blas():
     return ThreadpoolController().select(user_api="blas")
 
 
-def ratio_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+def ratio_matches(
+    dl: np.ndarray,
+    dr: np.ndarray,
+    ratio: float,
+    *,
+    allowed: np.ndarray | None = None,
+    cross_check: bool = False,
+    uniqueness: str = "off",
+) -> tuple[np.ndarray, np.ndarray]:
     """Nearest right descriptor of each left one, kept if it passes Lowe's ratio test.
 
-    The same matches as ``cv2.BFMatcher(NORM_L2).knnMatch(dl, dr, k=2)``
-    followed by ``best < ratio * second``, in about a third of the time: the
-    squared distances come from one single-threaded BLAS product,
+    With the keyword defaults, the same matches as
+    ``cv2.BFMatcher(NORM_L2).knnMatch(dl, dr, k=2)`` followed by
+    ``best < ratio * second``, in about a third of the time: the squared
+    distances come from one single-threaded BLAS product,
     ``|a - b|² = |a|² - 2 a·b + |b|²``. OpenCV's SIFT descriptors are integers
     in [0, 255] with ``|a|² ≈ 512²``, so every partial sum is an integer below
     2²⁴ and float32 holds it exactly: there is no cancellation error, and the
     test ``d₁² < ratio² d₂²`` is the distance test squared. Ties go to the
-    lower right index, as in the brute-force matcher. Needs two right
-    descriptors (the test needs a second best).
+    lower right index, as in the brute-force matcher. Without ``allowed`` it
+    needs two right descriptors (the test needs a second best).
+
+    Parameters
+    ----------
+    dl, dr : (n, D), (m, D) array_like
+        Left and right descriptors.
+    ratio : float
+        Lowe's ratio, in (0, 1].
+    allowed : (n, m) bool array_like, optional
+        Candidate mask: a left descriptor is matched only among the right
+        ones its row allows, and the ratio test compares the best and the
+        second best of those (``StereoConfig.epipolar_search``). A left
+        descriptor with a single candidate has no second best and keeps it:
+        it is the only match the geometry permits, and ``cross_check``
+        guards it against a look-alike whose own partner is elsewhere.
+    cross_check : bool, default False
+        Keep a match ``(i, j)`` only if ``i`` is also the nearest left
+        descriptor of ``j`` among the left descriptors ``allowed[:, j]``
+        permits (all of them without a mask); ties to the lower left index.
+    uniqueness : {"best", "drop", "off"}, default "off"
+        A right descriptor kept by several left ones: keep the nearest (ties
+        to the lower left index), drop them all, or keep them all.
 
     Returns
     -------
     qi, ti : (k,) int64
-        Indices into ``dl`` and ``dr`` of the accepted matches.
+        Indices into ``dl`` and ``dr`` of the accepted matches, ``qi``
+        increasing (one match per left descriptor at most).
+
+    Raises
+    ------
+    ValueError
+        If ``allowed`` is not ``(n, m)`` or ``uniqueness`` is unknown.
     """
+    if uniqueness not in UNIQUENESS_RULES:
+        raise ValueError(
+            f"uniqueness must be one of {', '.join(UNIQUENESS_RULES)}, got {uniqueness!r}"
+        )
     n, m = dl.shape[0], dr.shape[0]
-    if n == 0 or m < 2:
+    if allowed is not None:
+        allowed = np.asarray(allowed, dtype=bool)
+        if allowed.shape != (n, m):
+            raise ValueError(f"allowed must have shape {(n, m)} (left x right), "
+                             f"got {allowed.shape}")
+    if n == 0 or m == 0 or (allowed is None and m < 2):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     dl = np.ascontiguousarray(dl, dtype=np.float32)
     dr = np.ascontiguousarray(dr, dtype=np.float32)
@@ -289,16 +424,147 @@ def ratio_matches(dl: np.ndarray, dr: np.ndarray, ratio: float) -> tuple[np.ndar
         score = dl @ dr.T
     score *= -2.0
     score += np.einsum("ij,ij->i", dr, dr)[None, :]
+    if allowed is not None:
+        score[~allowed] = np.inf
     rows = np.arange(n)
     best = np.argmin(score, axis=1)
     s1 = score[rows, best].copy()
-    score[rows, best] = np.inf
-    s2 = score.min(axis=1)
+    if m >= 2:
+        score[rows, best] = np.inf
+        s2 = score.min(axis=1)
+        score[rows, best] = s1
+    else:
+        s2 = np.full(n, np.inf, np.float32)
     nl = np.einsum("ij,ij->i", dl, dl)
     d1 = np.maximum(s1 + nl, 0.0)
     d2 = np.maximum(s2 + nl, 0.0)
-    keep = d1 < (ratio * ratio) * d2
-    return rows[keep].astype(np.int64), best[keep].astype(np.int64)
+    # No candidate at all: s1 = inf. A single one: d2 = inf, and the test passes.
+    keep = np.isfinite(s1) & (d1 < (ratio * ratio) * d2)
+    if cross_check:
+        # Column-wise the row constant |a|² does matter, so rank the full
+        # squared distances (exact in float32, as above; masked cells stay inf).
+        score += nl[:, None]
+        back = np.argmin(score, axis=0)
+        keep &= back[best] == rows
+    qi, ti, dd = rows[keep], best[keep], d1[keep]
+    if uniqueness != "off" and ti.size > 1:
+        # Group by right index, nearest first, ties to the lower left index.
+        order = np.lexsort((qi, dd, ti))
+        ts = ti[order]
+        first = np.concatenate(([True], ts[1:] != ts[:-1]))
+        if uniqueness == "drop":
+            last = np.concatenate((ts[1:] != ts[:-1], [True]))
+            first &= last  # the group has one member
+        sel = np.sort(order[first])
+        qi, ti = qi[sel], ti[sel]
+    return qi.astype(np.int64), ti.astype(np.int64)
+
+
+#: A template whose grey levels vary less than this (standard deviation, grey
+#: levels) is flat: normalised correlation is undefined on it.
+_FLAT_PATCH = 1.0
+#: Largest half-size the patch check grows a flat patch to, pixels.
+_PATCH_MAX_HALF = 15
+
+
+def _patch_check(gl: np.ndarray, gr: np.ndarray, ul: np.ndarray, vl: np.ndarray,
+                 d: np.ndarray, cfg: StereoConfig) -> np.ndarray:
+    """Which matches the dense epipolar correlation confirms (``StereoConfig.patch_check``).
+
+    For each match, the ``(2h+1)²`` left patch around the keypoint (``h =
+    patch_check``) is correlated (zero-mean normalised cross-correlation,
+    ``cv2.TM_CCOEFF_NORMED``) with the right image at every integer disparity
+    in ``[d_min, d_max]`` and every row within ``max_row_diff``, keeping the
+    best row per disparity. The match passes if the correlation peaks within
+    1.5 px of its disparity (1 px, plus the rounding of the patch centre to a
+    pixel) and every other local maximum of the curve is at least
+    ``patch_margin`` below that peak. Unlike the descriptors, the dense search
+    does not depend on the right keypoint having been detected, so it sees a
+    repeat of the texture along the epipolar line as a second peak.
+
+    A flat patch (a large-scale keypoint inside a uniform region, such as one
+    square of a checker) grows to ``2h+1``, ``4h+3``, ... up to
+    ``_PATCH_MAX_HALF``; still flat, the match fails (nothing confirms it). A
+    patch that leaves the image cannot be judged and passes.
+
+    Returns
+    -------
+    (k,) bool
+    """
+    rows_tol = math.floor(cfg.max_row_diff)
+    d_lo, d_hi = math.ceil(cfg.d_min), math.floor(cfg.d_max)
+    H, W = gl.shape
+    ui = np.rint(ul).astype(np.int64)
+    vi = np.rint(vl).astype(np.int64)
+    keep = np.ones(ul.shape[0], bool)
+    if d_hi < d_lo:
+        return keep
+    n = ul.shape[0]
+    curves = np.full((n, d_hi - d_lo + 1), -np.inf, np.float32)
+    judged = np.zeros(n, bool)
+    fl, fr = gl.astype(np.float32), gr.astype(np.float32)
+    # Patch size per match: the first of h, 2h+1, 4h+3, ... whose patch is not
+    # flat (standard deviations from box filters, one pass per size tried).
+    half = np.full(n, -1, np.int64)
+    todo = np.ones(n, bool)
+    h = cfg.patch_check
+    while todo.any():
+        fits = (vi - h - rows_tol >= 0) & (vi + h + rows_tol < H) & (ui - h >= 0) & (ui + h < W)
+        todo &= fits  # off the image: cannot be judged (keep stays True)
+        if not todo.any():
+            break
+        size = (2 * h + 1, 2 * h + 1)
+        mean = cv2.boxFilter(fl, -1, size, normalize=True, borderType=cv2.BORDER_REPLICATE)
+        sq = cv2.boxFilter(fl * fl, -1, size, normalize=True, borderType=cv2.BORDER_REPLICATE)
+        idx = np.flatnonzero(todo)
+        var = sq[vi[idx], ui[idx]] - mean[vi[idx], ui[idx]] ** 2
+        textured = var >= _FLAT_PATCH**2
+        half[idx[textured]] = h
+        todo[idx[textured]] = False
+        if 2 * h + 1 > max(cfg.patch_check, _PATCH_MAX_HALF):
+            keep[todo] = False  # flat at every size: nothing confirms the match
+            break
+        h = 2 * h + 1
+    for k in np.flatnonzero(half >= 0):
+        u, v, h = int(ui[k]), int(vi[k]), int(half[k])
+        c_lo, c_hi = max(u - d_hi, h), min(u - d_lo, W - 1 - h)  # right patch centres
+        if c_hi < c_lo:
+            continue
+        tpl = fl[v - h:v + h + 1, u - h:u + h + 1]
+        strip = fr[v - h - rows_tol:v + h + rows_tol + 1, c_lo - h:c_hi + h + 1]
+        ncc = cv2.matchTemplate(strip, tpl, cv2.TM_CCOEFF_NORMED).max(axis=0)
+        # Column c holds disparity u - c: reversed, the curve runs in increasing d.
+        curves[k, u - c_hi - d_lo:u - c_lo - d_lo + 1] = ncc[::-1]
+        judged[k] = True
+    if not judged.any():
+        return keep
+    c = curves[judged]
+    best = np.argmax(c, axis=1)
+    rows = np.arange(c.shape[0])
+    peak = c[rows, best]
+    near = np.abs(best + d_lo - d[judged]) <= 1.5
+    # Local maxima (plateaus count once, at their first sample); the global
+    # peak's own lobe holds no other maximum, so the best of the rest is the
+    # second peak.
+    pad = np.pad(c, ((0, 0), (1, 1)), constant_values=-np.inf)
+    is_max = (c > pad[:, :-2]) & (c >= pad[:, 2:]) & np.isfinite(c)
+    is_max[rows, best] = False
+    second = np.where(is_max, c, -np.inf).max(axis=1)
+    keep[judged] = near & (second < peak - cfg.patch_margin)
+    return keep
+
+
+def _candidates(pl: np.ndarray, pr: np.ndarray, cfg: StereoConfig) -> np.ndarray:
+    """(n, m) mask of the left/right keypoint pairs the rectified geometry allows.
+
+    Same epipolar row within ``max_row_diff`` and disparity ``u_L - u_R`` in
+    ``[d_min, d_max]``: exactly the gates :func:`detect_landmarks` applies to
+    a match afterwards, so searching inside the mask never admits a match the
+    gates would drop.
+    """
+    dv = np.abs(pl[:, None, 1] - pr[None, :, 1])
+    du = pl[:, None, 0] - pr[None, :, 0]
+    return (dv <= cfg.max_row_diff) & (du >= cfg.d_min) & (du <= cfg.d_max)
 
 
 def _gray(img, name: str) -> np.ndarray:
@@ -342,9 +608,11 @@ def detect_landmarks(
 ) -> Landmarks:
     """Triangulate SIFT matches of a rectified stereo pair into world landmarks.
 
-    Implements the SIFT model of docs/model.md: Lowe's ratio test, gates on the
-    epipolar row difference, the disparity bounds, ``Z <= z_max`` and the world
-    height band, then ``Z = f_x b / d``, ``X = (u_L - c_x) Z / f_x``,
+    Implements the SIFT model of docs/model.md: Lowe's ratio test (among the
+    epipolar band's candidates with ``epipolar_search``), the cross-check and
+    uniqueness rules, gates on the epipolar row difference, the disparity
+    bounds, ``Z <= z_max`` and the world height band, the patch check, then
+    ``Z = f_x b / d``, ``X = (u_L - c_x) Z / f_x``,
     ``Y = (v_L - c_y) Z / f_y``: with ``f_x != f_y`` depth uses ``f_x``
     (disparity is horizontal) and ``Y`` uses ``f_y``.
 
@@ -414,14 +682,16 @@ def detect_landmarks(
     empty = Landmarks.empty(camera=t.copy(), time=time)
 
     (kl, dl), (kr, dr) = _detect_pair(gl, gr, cfg)
-    if dl is None or len(kl) == 0 or dr is None or len(kr) < 2:
-        # Nothing to match (the ratio test needs a second-best candidate).
+    if dl is None or len(kl) == 0 or dr is None or len(kr) == 0:
         return empty
-    qi, ti = ratio_matches(dl, dr, cfg.ratio)
+    pl = cv2.KeyPoint_convert(kl).astype(np.float64)
+    pr = cv2.KeyPoint_convert(kr).astype(np.float64)
+    allowed = _candidates(pl, pr, cfg) if cfg.epipolar_search else None
+    qi, ti = ratio_matches(dl, dr, cfg.ratio, allowed=allowed, cross_check=cfg.cross_check,
+                           uniqueness=cfg.uniqueness)
     if qi.size == 0:
         return empty
-    pl = cv2.KeyPoint_convert(kl)[qi].astype(np.float64)
-    pr = cv2.KeyPoint_convert(kr)[ti].astype(np.float64)
+    pl, pr = pl[qi], pr[ti]
     ul, vl = pl[:, 0], pl[:, 1]
     d = ul - pr[:, 0]
     keep = (np.abs(vl - pr[:, 1]) <= cfg.max_row_diff) & (d >= cfg.d_min) & (d <= cfg.d_max)
@@ -434,6 +704,10 @@ def detect_landmarks(
     pc = np.stack([X, Y, Z], axis=1)
     pw = pc @ R.T + t
     keep = (Z <= cfg.z_max) & (pw[:, 2] >= cfg.z_lo) & (pw[:, 2] <= cfg.z_hi)
+    if cfg.patch_check and np.any(keep):
+        # Last, on the fewest matches: each test is per match, so the order
+        # does not change the result.
+        keep[keep] = _patch_check(gl, gr, ul[keep], vl[keep], d[keep], cfg)
     if not np.any(keep):
         return empty
     pc, pw, d = pc[keep], pw[keep], d[keep]
@@ -568,10 +842,12 @@ def _footprints(
 def _free_rays(
     cam: np.ndarray, p: np.ndarray, cov: np.ndarray, spec: GridSpec, cfg: StereoConfig
 ) -> np.ndarray:
-    """Flat indices of the cells the 2-D rays camera → (landmark − stop) pass through."""
-    res = spec.resolution
-    ox, oy = spec.origin
-    rows, cols = spec.shape
+    """Flat indices of the cells the 2-D rays camera → (landmark − stop) pass through.
+
+    The exact grid walk of :func:`~fusion.raycast.ray_cells` (every cell the
+    segment enters, its corner-clipped cells included, the stop point's cell
+    last), clipped to the grid; unique and sorted.
+    """
     v = p[:, :2] - cam[None, :2]
     length = np.hypot(v[:, 0], v[:, 1])
     ok = length > 0
@@ -584,40 +860,15 @@ def _free_rays(
         + u[:, 1] ** 2 * cov[:, 1, 1]
     )
     stop = length - cfg.free_stop_sigmas * np.sqrt(np.maximum(var_along, 0.0))
-    stop = np.where(ok, stop, 0.0)
-    # Clip each segment s in [0, stop] to the grid's box (Liang-Barsky), so the
-    # work is bounded by the grid even for a camera or landmark far off it.
-    xmin, xmax, ymin, ymax = spec.extent
-    s0 = np.zeros_like(stop)
-    s1 = stop.copy()
-    for k, lo, hi in ((0, xmin, xmax), (1, ymin, ymax)):
-        uk = u[:, k]
-        moving = uk != 0
-        safe = np.where(moving, uk, 1.0)
-        ta = (lo - cam[k]) / safe
-        tb = (hi - cam[k]) / safe
-        s0 = np.where(moving, np.maximum(s0, np.minimum(ta, tb)), s0)
-        s1 = np.where(moving, np.minimum(s1, np.maximum(ta, tb)), s1)
-        # A ray parallel to this axis and outside the slab misses the grid.
-        s1 = np.where(~moving & ((cam[k] < lo) | (cam[k] >= hi)), -1.0, s1)
-    span = s1 - s0
-    # Sample every third of a cell (both ends included): a ray crosses at most
-    # one cell boundary per sample, so it can only skip a cell it clips at a
-    # corner by under res/3.
-    step = res / 3.0
-    n = np.where(
-        (span >= 0) & (stop > 0), np.floor(np.maximum(span, 0.0) / step).astype(np.int64) + 2, 0
-    )
-    owner, pos = _expand(n)
-    if owner.size == 0:
+    # A landmark at the camera or within its stop distance frees nothing.
+    keep = ok & (stop > 0)
+    if not np.any(keep):
         return np.zeros(0, np.int64)
-    s = np.minimum(s0[owner] + pos * step, s1[owner])
-    x = cam[0] + s * u[owner, 0]
-    y = cam[1] + s * u[owner, 1]
-    col = np.floor((x - ox) / res).astype(np.int64)
-    row = np.floor((y - oy) / res).astype(np.int64)
-    on = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
-    return np.unique(row[on] * cols + col[on])
+    ends = cam[None, :2] + u[keep] * stop[keep, None]
+    # ray_cells clips each walk to the grid, so the work is bounded by the
+    # grid even for a camera or landmark far off it.
+    index, _ = ray_cells(spec, cam[:2], ends)
+    return np.unique(index)
 
 
 def landmark_evidence(

@@ -30,6 +30,7 @@ __all__ = [
     "Landmarks",
     "SonarScan",
     "StereoFrame",
+    "check_sonar_geometry",
     "mapper_bytes_per_cell",
     "max_grid_cells",
 ]
@@ -346,6 +347,46 @@ class GridSpec:
         return self.cell_to_world(rows, cols)
 
 
+def check_sonar_geometry(aperture, min_range, max_range, *,
+                         owner: str = "SonarScan") -> tuple[float, float, float]:
+    """Return a sonar's geometry ``(aperture, min_range, max_range)`` as checked floats.
+
+    The geometry is the hardware's, so it travels with the readings
+    (:class:`SonarScan`) rather than with the inverse model
+    (``fusion.SonarModel``); the sonar kernels take it as given, so it must
+    be finite.
+
+    Parameters
+    ----------
+    aperture : float
+        Full cone angle Ψ, radians, in (0, π).
+    min_range, max_range : float
+        Blind zone μ ≥ 0 and maximum range R_max > μ, metres.
+    owner : str
+        What the values belong to, for the error message.
+
+    Raises
+    ------
+    ValueError
+        A value that is not a finite real number, or one out of range.
+    """
+    values = []
+    for name, value in (("aperture", aperture), ("min_range", min_range),
+                        ("max_range", max_range)):
+        number = _real(value)
+        if number is None or not math.isfinite(number):
+            raise ValueError(f"{owner}.{name} must be a finite number (not NaN or infinite), "
+                             f"got {value!r}")
+        values.append(number)
+    aperture, min_range, max_range = values
+    if not 0.0 < aperture < math.pi:
+        raise ValueError(f"{owner}.aperture must be in (0, pi) radians, got {aperture}")
+    if not 0.0 <= min_range < max_range:
+        raise ValueError(f"{owner} needs 0 <= min_range < max_range, got {min_range}, "
+                         f"{max_range}")
+    return aperture, min_range, max_range
+
+
 @dataclass(frozen=True, eq=False)
 class SonarScan:
     """One reading of a sonar ring.
@@ -358,13 +399,21 @@ class SonarScan:
     poses : (n, 3) float64
         World pose ``(x, y, θ)`` of each transducer (θ its acoustic axis).
     aperture : float
-        Full cone angle Ψ, radians.
+        Full cone angle Ψ, radians, in (0, π).
     min_range, max_range : float
-        Blind zone μ and maximum range R_max, metres.
+        Blind zone μ and maximum range R_max, metres (0 ≤ μ < R_max, finite).
+        With the aperture, the sonar's geometry: the inverse model
+        (``fusion.SonarModel``) takes it from the scan.
     no_echo : (n,) bool
         Readings that got no echo inside ``max_range``.
     time : float
         Timestamp, seconds.
+
+    Raises
+    ------
+    ValueError
+        A geometry :func:`check_sonar_geometry` refuses, poses that are not
+        ``(n, 3)`` finite numbers, or a ``no_echo`` of another length.
     """
 
     ranges: np.ndarray
@@ -376,28 +425,23 @@ class SonarScan:
     time: float = 0.0
 
     def __post_init__(self) -> None:
+        aperture, min_range, max_range = check_sonar_geometry(
+            self.aperture, self.min_range, self.max_range)
         ranges = np.asarray(self.ranges, dtype=np.float64).reshape(-1)
         n = ranges.shape[0]
         poses = _as_pose_array(self.poses, n, "SonarScan.poses")
         if self.no_echo is None:
-            no_echo = ranges >= self.max_range
+            no_echo = ranges >= max_range
         else:
             no_echo = np.asarray(self.no_echo, dtype=bool).reshape(-1)
             if no_echo.shape != (n,):
                 raise ValueError(f"SonarScan.no_echo must have shape ({n},), got {no_echo.shape}")
-        if not 0 < self.aperture < np.pi:
-            raise ValueError(f"SonarScan.aperture must be in (0, pi) radians, got {self.aperture}")
-        if not 0 <= self.min_range < self.max_range:
-            raise ValueError(
-                f"SonarScan needs 0 <= min_range < max_range, got {self.min_range}, "
-                f"{self.max_range}"
-            )
         object.__setattr__(self, "ranges", ranges)
         object.__setattr__(self, "poses", poses)
         object.__setattr__(self, "no_echo", no_echo)
-        object.__setattr__(self, "aperture", float(self.aperture))
-        object.__setattr__(self, "min_range", float(self.min_range))
-        object.__setattr__(self, "max_range", float(self.max_range))
+        object.__setattr__(self, "aperture", aperture)
+        object.__setattr__(self, "min_range", min_range)
+        object.__setattr__(self, "max_range", max_range)
         object.__setattr__(self, "time", float(self.time))
 
     def __len__(self) -> int:

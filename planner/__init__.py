@@ -14,6 +14,8 @@ from .follower import FollowerConfig, PathFollower
 from .freespace import (
     clear_discs,
     clearance_grid,
+    draw_goal,
+    draw_start,
     free_for_robot,
     nearest_reachable,
     reachable_component,
@@ -51,6 +53,8 @@ __all__ = [
     "clearance_grid",
     "coverage_waypoints",
     "densify",
+    "draw_goal",
+    "draw_start",
     "echo_arc_points",
     "footprint_distances",
     "free_for_robot",

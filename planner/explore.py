@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -45,18 +45,86 @@ from .guard import GuardConfig, SafetyGuard, echo_arc_points, occupied_points_ne
 __all__ = [
     "ExploreConfig",
     "FrontierExplorer",
+    "TargetRules",
     "allowed_targets",
     "approach_cell",
     "frontier_clusters",
     "frontier_mask",
+    "reachable_cells",
 ]
 
 _EIGHT = np.ones((3, 3), bool)
 
 
+def _check_count(owner: str, name: str, value, low: int) -> int:
+    """``value`` as an int if it is an integer ``>= low`` (bools refused), else ValueError."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) \
+            or value < low:
+        raise ValueError(f"{owner}.{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def _check_length(owner: str, name: str, value) -> None:
+    """Refuse a length (m) that is not a finite real number >= 0."""
+    real = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_)
+    if not (real and math.isfinite(value) and value >= 0):
+        raise ValueError(f"{owner}.{name} must be finite and >= 0, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TargetRules:
+    """When a target is replanned to, given up and tried again: what both drivers share.
+
+    The keyword-only base of :class:`ExploreConfig` and
+    :class:`planner.NavigatorConfig`, which the frontier explorer and the
+    goal navigator read the same way. Bad values raise ``ValueError``
+    naming the subclass and the field.
+
+    Parameters
+    ----------
+    replan_every : int, default 10
+        Steps between regular replans (≥ 1).
+    patience : int, default 60
+        Steps without getting ``progress`` metres nearer the target before it
+        is blacklisted (≥ 1).
+    progress : float, default 0.2
+        See ``patience`` (m, ≥ 0).
+    stuck_steps : int, default 8
+        Consecutive guard vetoes after which the target is given up and a new
+        plan made, so creeping and backing off cannot deadlock (≥ 1).
+    blacklist_radius : float, default 0.5
+        Frontier cells within this distance (m) of a blacklisted target are
+        ignored (≥ 0).
+    blacklist_resets : int, default 10
+        When only blacklisted frontiers are left, the blacklist is cleared and
+        they are tried again (the map has changed since they failed), at most
+        this many times (≥ 0).
+    """
+
+    replan_every: int = 10
+    patience: int = 60
+    progress: float = 0.2
+    stuck_steps: int = 8
+    blacklist_radius: float = 0.5
+    blacklist_resets: int = 10
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        for name, low in (("replan_every", 1), ("patience", 1), ("stuck_steps", 1),
+                          ("blacklist_resets", 0)):
+            object.__setattr__(self, name, _check_count(owner, name, getattr(self, name), low))
+        for name in ("progress", "blacklist_radius"):
+            _check_length(owner, name, getattr(self, name))
+
+
 @dataclass(frozen=True)
-class ExploreConfig:
+class ExploreConfig(TargetRules):
     """Settings of :class:`FrontierExplorer`.
+
+    Besides the fields below, the keyword-only :class:`TargetRules`
+    (``replan_every``, ``patience``, ``progress``, ``stuck_steps``,
+    ``blacklist_radius``, ``blacklist_resets``).
 
     Parameters
     ----------
@@ -76,24 +144,8 @@ class ExploreConfig:
     min_frontier : float, optional
         Smallest extent (m) of a frontier cluster worth visiting; default the
         robot's diameter, ``2 · robot_radius``.
-    replan_every : int, default 10
-        Steps between regular replans.
     reach_distance : float, default 0.3
         A target closer than this (m) counts as reached.
-    patience : int, default 60
-        Steps without getting ``progress`` metres nearer the target before it
-        is blacklisted.
-    progress : float, default 0.2
-        See ``patience``.
-    stuck_steps : int, default 8
-        Consecutive guard vetoes after which the target is blacklisted and a
-        new plan made (no creep/back-off deadlock).
-    blacklist_radius : float, default 0.5
-        Frontier cells within this distance (m) of a blacklisted target are
-        ignored.
-    blacklist_resets : int, default 10
-        When only blacklisted frontiers are left, the blacklist is cleared and
-        they are tried again, at most this many times, before exploration ends.
     """
 
     robot_radius: float
@@ -101,35 +153,20 @@ class ExploreConfig:
     obstacle_threshold: float = 0.65
     free_threshold: float = 0.45
     min_frontier: float | None = None
-    replan_every: int = 10
+    # Keyword-only from here: a positional call beyond the fields above fails
+    # loudly instead of filling the wrong one.
+    _: KW_ONLY
     reach_distance: float = 0.3
-    patience: int = 60
-    progress: float = 0.2
-    stuck_steps: int = 8
-    blacklist_radius: float = 0.5
-    blacklist_resets: int = 10
 
     def __post_init__(self) -> None:
-        for name in ("robot_radius", "reach_distance", "progress", "blacklist_radius"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"ExploreConfig.{name} must be finite and >= 0, got {v!r}")
-        if self.tight_radius is not None and not (math.isfinite(self.tight_radius)
-                                                  and self.tight_radius >= 0):
-            raise ValueError(f"ExploreConfig.tight_radius must be >= 0, got {self.tight_radius!r}")
+        super().__post_init__()
+        for name in ("robot_radius", "reach_distance"):
+            _check_length("ExploreConfig", name, getattr(self, name))
+        for name in ("tight_radius", "min_frontier"):
+            if getattr(self, name) is not None:
+                _check_length("ExploreConfig", name, getattr(self, name))
         if not (0.0 < self.free_threshold <= 0.5 < self.obstacle_threshold):
             raise ValueError("ExploreConfig needs 0 < free_threshold <= 0.5 < obstacle_threshold")
-        if self.min_frontier is not None and not (math.isfinite(self.min_frontier)
-                                                  and self.min_frontier >= 0):
-            raise ValueError(f"ExploreConfig.min_frontier must be >= 0, got {self.min_frontier!r}")
-        if isinstance(self.blacklist_resets, bool) or not isinstance(self.blacklist_resets, int) \
-                or self.blacklist_resets < 0:
-            raise ValueError(f"ExploreConfig.blacklist_resets must be an integer >= 0, "
-                             f"got {self.blacklist_resets!r}")
-        for name in ("replan_every", "patience", "stuck_steps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"ExploreConfig.{name} must be an integer >= 1, got {v!r}")
 
 
 def frontier_mask(grid: np.ndarray, unknown: np.ndarray, *,
@@ -167,6 +204,22 @@ def frontier_clusters(frontier: np.ndarray, spec: GridSpec,
         if extent >= min_extent:
             out.append(np.column_stack([rr, cc]))
     return out
+
+
+def reachable_cells(clusters, dist: np.ndarray, spec: GridSpec):
+    """Yield ``(d, xs, ys)`` for each cluster's cells with a finite ``dist``, skipping the rest.
+
+    ``clusters`` as :func:`frontier_clusters` returns them, ``dist`` a
+    distance grid such as :func:`planner.navigation_function`'s (infinite:
+    unreachable); ``d`` holds the distances of the reachable cells and
+    ``xs, ys`` their centres in the world.
+    """
+    for cells in clusters:
+        d = dist[cells[:, 0], cells[:, 1]]
+        ok = np.isfinite(d)
+        if ok.any():
+            xs, ys = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
+            yield d[ok], xs, ys
 
 
 def allowed_targets(xs, ys, start, *, near: float, blacklist, radius: float) -> np.ndarray:
@@ -438,18 +491,13 @@ class FrontierExplorer:
             return None
         dist = navigation_function(fld.free, spec, (r0, c0))
         best = None
-        for cells in clusters:
-            d = dist[cells[:, 0], cells[:, 1]]
-            ok = np.isfinite(d)
-            if not ok.any():
-                continue
-            xs, ys = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
+        for d, xs, ys in reachable_cells(clusters, dist, spec):
             keep = allowed_targets(xs, ys, start, near=cfg.reach_distance,
                                    blacklist=self._blacklist, radius=cfg.blacklist_radius)
             if not keep.any():
                 continue
-            i = int(np.argmin(np.where(keep, d[ok], np.inf)))
-            cand = (float(d[ok][i]), float(xs[i]), float(ys[i]))
+            i = int(np.argmin(np.where(keep, d, np.inf)))
+            cand = (float(d[i]), float(xs[i]), float(ys[i]))
             if best is None or cand < best:
                 best = cand
         return None if best is None else (best[1], best[2], None)

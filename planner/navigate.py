@@ -35,13 +35,21 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 
 import numpy as np
 
 from ..fusion.types import GridSpec, SonarScan
 from .descent import PlannerConfig, plan, shortcut
-from .explore import allowed_targets, approach_cell, frontier_clusters, frontier_mask
+from .explore import (
+    TargetRules,
+    _check_length,
+    allowed_targets,
+    approach_cell,
+    frontier_clusters,
+    frontier_mask,
+    reachable_cells,
+)
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, clearance_grid
@@ -55,8 +63,13 @@ FALLBACKS = ("astar_tight", "frontier")
 
 
 @dataclass(frozen=True)
-class NavigatorConfig:
+class NavigatorConfig(TargetRules):
     """Settings of :class:`GoalNavigator`.
+
+    Besides the fields below, the keyword-only :class:`~planner.explore.TargetRules`
+    (``replan_every``, ``patience``, ``progress``, ``stuck_steps``,
+    ``blacklist_radius``, ``blacklist_resets``; the last with its own default
+    here, 3: a navigator has a goal to reach rather than a map to finish).
 
     Parameters
     ----------
@@ -65,8 +78,6 @@ class NavigatorConfig:
         full inflation.
     tight_factor : float, default 0.75
         The tight inflation is this factor × the full one, in (0, 1].
-    replan_every : int, default 10
-        Steps between regular replans (≥ 1).
     lookahead : float, default 2.0
         Metres of path ahead checked for new obstacles every step (≥ 0).
     fallbacks : sequence of {"astar_tight", "frontier"}, default both
@@ -74,47 +85,29 @@ class NavigatorConfig:
         Mark the robot's footprint and the goal's disc free before planning.
     near : float, default 0.3
         A frontier target closer than this (m) counts as reached.
-    patience : int, default 60
-        Steps without getting 0.2 m nearer a frontier target before it is
-        blacklisted.
-    stuck_steps : int, default 8
-        Consecutive guard vetoes after which the target is given up and a new
-        plan made.
-    blacklist_radius : float, default 0.5
-    blacklist_resets : int, default 3
-        How often the blacklist is cleared when only blacklisted frontiers are
-        left (the map has changed since they failed).
     """
 
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     tight_factor: float = 0.75
-    replan_every: int = 10
+    # Keyword-only from here: a positional call beyond the fields above fails
+    # loudly instead of filling the wrong one.
+    _: KW_ONLY
     lookahead: float = 2.0
     fallbacks: Sequence[str] = FALLBACKS
     free_footprint: bool = True
     near: float = 0.3
-    patience: int = 60
-    stuck_steps: int = 8
-    blacklist_radius: float = 0.5
     blacklist_resets: int = 3
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not isinstance(self.planner, PlannerConfig):
             raise ValueError(f"NavigatorConfig.planner must be a PlannerConfig, "
                              f"got {type(self.planner).__name__}")
         if not (math.isfinite(self.tight_factor) and 0.0 < self.tight_factor <= 1.0):
-            raise ValueError(f"tight_factor must be in (0, 1], got {self.tight_factor!r}")
-        for name in ("replan_every", "patience", "stuck_steps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if not isinstance(self.blacklist_resets, int) or self.blacklist_resets < 0:
-            raise ValueError(f"blacklist_resets must be an integer >= 0, "
-                             f"got {self.blacklist_resets!r}")
-        for name in ("lookahead", "near", "blacklist_radius"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be >= 0, got {v!r}")
+            raise ValueError(f"NavigatorConfig.tight_factor must be in (0, 1], "
+                             f"got {self.tight_factor!r}")
+        for name in ("lookahead", "near"):
+            _check_length("NavigatorConfig", name, getattr(self, name))
         bad = [f for f in self.fallbacks if f not in FALLBACKS]
         if isinstance(self.fallbacks, str) or bad:
             raise ValueError(f"fallbacks must be a subset of {FALLBACKS}, got {self.fallbacks!r}")
@@ -385,13 +378,8 @@ class GoalNavigator:
                 return float(xs[i]), float(ys[i])
         # Then the frontier that best brings the goal nearer.
         best = None
-        for cells in clusters:
-            d = dist[cells[:, 0], cells[:, 1]]
-            ok = np.isfinite(d)
-            if not ok.any():
-                continue
-            fx, fy = spec.cell_to_world(cells[ok, 0], cells[ok, 1])
-            cost = d[ok] + np.hypot(fx - gx, fy - gy)
+        for d, fx, fy in reachable_cells(clusters, dist, spec):
+            cost = d + np.hypot(fx - gx, fy - gy)
             cost[~self._allowed(fx, fy, start)] = np.inf
             i = int(np.argmin(cost))
             if np.isfinite(cost[i]) and (best is None or cost[i] < best[0]):
@@ -412,7 +400,7 @@ class GoalNavigator:
         if self._frontier is None:
             return
         d = math.hypot(self._frontier[0] - pose[0], self._frontier[1] - pose[1])
-        if d < self._frontier_best - 0.2:
+        if d < self._frontier_best - self.config.progress:
             self._frontier_best, self._frontier_since = d, 0
         else:
             self._frontier_since += 1

@@ -10,7 +10,10 @@ Physics/Task split, Gymnasium-Robotics' ``PointMaze`` style):
   fed every step with the *same* sonar scan and the *same* landmarks for both
   the Bayes and the Dempster-Shafer grids, so the two methods are compared on
   identical data whichever one the agent sees;
-- :mod:`planner` for the autopilot (:class:`sim.PotentialFieldPolicy`).
+- :mod:`planner` for the autopilot (:class:`sim.PotentialFieldPolicy`) and,
+  through :mod:`planner.freespace`, for where a start and a goal may be drawn;
+- :mod:`sim.mapview` for the observation's map crop and ``render()``'s picture;
+- :func:`fusion.score_mapper` for the map scores in ``info["metrics"]``.
 
 No OpenGL context is opened before the first camera frame: the World's
 renderer is created lazily by ``World.stereo()``, which this module only calls
@@ -35,16 +38,15 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
-import cv2
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
-from scipy import ndimage
 
 from .. import fusion
-from ..fusion import GridSpec, Landmarks, SonarScan
-from . import _gl
+from ..fusion import GridSpec, Landmarks, SonarModel, SonarScan
+from ..planner import freespace
+from . import _gl, mapview
 from .robot import robot_geometry
 from .scene import SCENE_FAMILIES
 from .world import World, WorldConfig, make_world
@@ -59,14 +61,6 @@ POSE_BOUND = 1000.0
 #: Extra clearance (m) on top of the robot radius when *drawing* start and
 #: goal poses, so a drawn pose is never grazing a wall.
 SAMPLE_MARGIN = 0.10
-#: Value of crop cells that fall off the map: "unknown" for both methods
-#: (P = ½, BetP of the vacuous mass = ½).
-UNKNOWN = 0.5
-#: Pixels per metre of the top-down map in ``render()``.
-RENDER_PX_PER_M = 40.0
-#: Width of the white strip between the map and the camera view in ``render()``
-#: (one pixel more where that makes the frame's width even).
-RENDER_SEPARATOR_PX = 4
 
 _FUSION = ("bayes", "ds")
 _OPTION_KEYS = frozenset({"start", "goal"})
@@ -169,47 +163,26 @@ def _read_options(options: Any) -> dict[str, Any]:
     return out
 
 
-def compose_frame(map_image: np.ndarray, camera_image: np.ndarray) -> np.ndarray:
-    """Put the camera view beside the map, scaled to the map's height, in an even-sized frame.
+def _free_beyond(truth: np.ndarray, spec: GridSpec, distance: float) -> np.ndarray:
+    """Cells whose centre lies more than ``distance`` from every occupied cell's centre.
 
-    Video encoders (H.264 in 4:2:0, what ``RecordVideo`` writes and most
-    players expect) need even widths and heights: the white separator grows
-    by one pixel where the width would be odd, and a white row is added below
-    an odd-height map. The map keeps its pixels (top left), so the env's
-    drawing coordinates stay valid.
-
-    Parameters
-    ----------
-    map_image : (H, W, 3) uint8
-    camera_image : (h, w, 3) or (h, w) uint8
-
-    Returns
-    -------
-    (H', W', 3) uint8
-        ``H' = H + H % 2`` and ``W' = W + separator + round(w·H/h)``, both even.
+    The env's clearance rule (``sim.layout.check_layout`` checks generated
+    layouts connected under it, for the default ``robot_radius``), stated in
+    :mod:`planner.freespace`'s convention: clearance to an occupied cell's
+    edge, half a cell nearer than its centre.
     """
-    map_image = np.asarray(map_image, dtype=np.uint8)
-    camera = np.asarray(camera_image, dtype=np.uint8)
-    if camera.ndim == 2:
-        camera = cv2.cvtColor(camera, cv2.COLOR_GRAY2RGB)
-    h, w = map_image.shape[:2]
-    cam_w = max(1, round(camera.shape[1] * h / camera.shape[0]))
-    cam = cv2.resize(camera, (cam_w, h), interpolation=cv2.INTER_AREA)
-    sep = RENDER_SEPARATOR_PX + (w + RENDER_SEPARATOR_PX + cam_w) % 2
-    frame = np.full((h + h % 2, w + sep + cam_w, 3), 255, np.uint8)
-    frame[:h, :w] = map_image
-    frame[:h, w + sep:] = cam
-    return frame
+    need = max(0.0, distance - 0.5 * spec.resolution)
+    return freespace.free_for_robot(truth, spec, need, strict=True)
 
 
 @dataclasses.dataclass(frozen=True)
 class _Grid:
-    """The ground truth of one scene and what start and goal draws need from it."""
+    """The ground truth of one scene and the free space start and goal draws use."""
 
     truth: np.ndarray  # bool occupancy
     spec: GridSpec
-    clearance: np.ndarray  # metres from each cell centre to the nearest obstacle cell
-    labels: np.ndarray  # connected components of the cells with clearance > robot radius
+    free: np.ndarray  # where the robot may stand: centre > robot_radius from occupied centres
+    pool: np.ndarray  # where poses are drawn: the same, + SAMPLE_MARGIN
 
 
 class OfficeNavEnv(gym.Env):
@@ -433,7 +406,9 @@ class OfficeNavEnv(gym.Env):
         self._v_max = float(cfg.max_linear_speed)
         self._w_max = float(cfg.max_angular_speed)
         self._r_max = float(cfg.sonar_max_range)
-        self._sonar_model = fusion_sonar_model(cfg)
+        # The world's scans carry the ring's aperture and ranges: the model
+        # holds only how readings become evidence.
+        self._sonar_model = SonarModel()
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         obs_spaces: dict[str, spaces.Space] = {
@@ -583,7 +558,8 @@ class OfficeNavEnv(gym.Env):
             the ground-truth outline (blue), the sonar cones and their echoes
             (green / red), the landmarks of the last stereo frames (orange), the
             planned path (magenta), the goal (cyan) and the robot (yellow), with
-            the left camera image beside it (:func:`compose_frame`). H and W
+            the left camera image beside it (:func:`sim.mapview.draw_map`,
+            :func:`sim.mapview.compose_frame`). H and W
             are even, and fixed for a scene. ``None`` without a render mode.
 
         Raises
@@ -708,29 +684,21 @@ class OfficeNavEnv(gym.Env):
         return np.clip(np.asarray(m, dtype=np.float32), 0.0, 1.0)
 
     def map_metrics(self) -> dict[str, dict[str, float]]:
-        """Metrics of both methods' maps against the ground truth (``fusion.map_metrics``).
+        """Metrics of both methods' maps against the ground truth (``fusion.score_mapper``).
 
         Returns
         -------
         dict
             ``{name: metrics}`` for ``"bayes_sonar"``, ``"bayes_fused"``,
             ``"ds_sonar"``, ``"ds_fused"`` (and ``"bayes_sift"``, ``"ds_sift"``
-            with ``use_sift``), each scored over the cells its sensors
-            observed; ``"ds_*"`` maps are BetP(o).
+            with ``use_sift``), each ``fusion.map_metrics`` over the cells its
+            sensors observed; ``"ds_*"`` maps are BetP(o), and their entries
+            add ``mean_ignorance`` and ``mean_conflict``.
         """
         if self._mapper is None or self._truth is None:
             raise RuntimeError("no map yet: call reset() first")
-        maps = self._mapper.maps()
-        free = ~self._truth
-        out: dict[str, dict[str, float]] = {}
         sensors = ("sonar", "sift", "fused") if self._use_sift else ("sonar", "fused")
-        for sensors_name in sensors:
-            observed = self._mapper.observed(sensors_name)
-            for method in ("bayes", "ds"):
-                name = f"{method}_{sensors_name}"
-                metrics = fusion.map_metrics(maps[name], self._truth, observed, free_space=free)
-                out[name] = {k: float(v) for k, v in metrics.items()}
-        return out
+        return fusion.score_mapper(self._mapper, self._truth, sensors=sensors)
 
     # ------------------------------------------------------------- internals
 
@@ -760,10 +728,9 @@ class OfficeNavEnv(gym.Env):
             return world, self._grid
         truth, spec = world.ground_truth(resolution=self._res)
         truth = np.asarray(truth, dtype=bool)
-        clearance = ndimage.distance_transform_edt(~truth) * spec.resolution
-        labels, _ = ndimage.label(clearance > self._robot_radius,
-                                  structure=np.ones((3, 3), bool))
-        return world, _Grid(truth=truth, spec=spec, clearance=clearance, labels=labels)
+        return world, _Grid(truth=truth, spec=spec,
+                            free=_free_beyond(truth, spec, self._robot_radius),
+                            pool=_free_beyond(truth, spec, self._robot_radius + SAMPLE_MARGIN))
 
     def _place(self, world: World, grid: _Grid, wanted: Mapping[str, Any]):
         """Choose the start and goal and put the robot at the start; undo on failure."""
@@ -778,10 +745,10 @@ class OfficeNavEnv(gym.Env):
                     world.reset(start)
                     return start, goal
                 except ValueError as exc:
-                    # Clearance is measured between cell centres, half a cell
-                    # from the true edges; the World checks real contacts. A
-                    # drawn start that touches something is drawn again, a
-                    # given one is the caller's error.
+                    # The grid asks robot_radius of occupied cell centres, up
+                    # to half a cell more than of the true surfaces; the World
+                    # checks real contacts. A drawn start that touches
+                    # something is drawn again, a given one is the caller's error.
                     if wanted["start"] is not None:
                         raise ValueError(f"options['start'] refused: {exc}") from exc
                     if attempt == 19:
@@ -804,11 +771,15 @@ class OfficeNavEnv(gym.Env):
                 f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}]"
             )
         r, c = spec.world_to_cell(x, y)
-        clear = float(grid.clearance[r, c])
-        if clear <= self._robot_radius:
-            where = "inside an obstacle" if grid.truth[r, c] else (
-                f"{clear:.2f} m from an obstacle (robot_radius {self._robot_radius} m)")
-            raise ValueError(f"{name} ({x:.3f}, {y:.3f}) is {where}")
+        if not grid.free[r, c]:
+            if grid.truth[r, c]:
+                raise ValueError(f"{name} ({x:.3f}, {y:.3f}) is inside an obstacle")
+            clear = float(freespace.clearance_grid(grid.truth, spec)[r, c])
+            need = max(0.0, self._robot_radius - 0.5 * spec.resolution)
+            raise ValueError(
+                f"{name} ({x:.3f}, {y:.3f}) is {clear:.2f} m from an obstacle; robot_radius "
+                f"{self._robot_radius} m needs more than {need:.2f} m (clearance is measured "
+                "to an occupied cell's edge, half a cell nearer than its centre)")
 
     def _given(self, wanted: Mapping[str, Any], world: World, grid: _Grid):
         """Return the start and goal the options fix (None where drawn), checked on the scene."""
@@ -835,35 +806,14 @@ class OfficeNavEnv(gym.Env):
         start, goal = self._given(wanted, world, grid)
         if start is not None and goal is not None:
             return start, goal
-        spec, labels, rng = grid.spec, grid.labels, self.np_random
-        drawable = (grid.clearance > self._robot_radius + SAMPLE_MARGIN) & (labels > 0)
+        rng = self.np_random
         if start is None:
-            pool = drawable
-            if goal is not None:
-                pool = pool & (labels == labels[spec.world_to_cell(goal[0], goal[1])])
-            else:
-                # A start needs somewhere to go: skip components too small for a goal.
-                sizes = np.bincount(labels[drawable], minlength=labels.max() + 1)
-                pool = pool & (sizes[labels] > 1)
-            cells = np.flatnonzero(pool)
-            if cells.size == 0:
-                raise ValueError("the scene has no free space wide enough for the robot")
-            r, c = np.unravel_index(cells[rng.integers(cells.size)], spec.shape)
-            x, y = spec.cell_to_world(r, c)
-            start = np.array([float(x), float(y), float(rng.uniform(-math.pi, math.pi))])
+            x, y = freespace.draw_start(grid.free, grid.spec, rng, pool=grid.pool, goal=goal)
+            start = np.array([x, y, float(rng.uniform(-math.pi, math.pi))])
         if goal is None:
-            comp = labels[spec.world_to_cell(start[0], start[1])]
-            rows, cols = np.nonzero(drawable & (labels == comp))
-            xs, ys = spec.cell_to_world(rows, cols)
-            d = np.hypot(xs - start[0], ys - start[1])
-            far = d >= self._min_goal_distance
-            pick = far if far.any() else d > self._goal_tol
-            if not pick.any():
-                raise ValueError(
-                    f"no goal cell reachable from start ({start[0]:.2f}, {start[1]:.2f})")
-            idx = np.flatnonzero(pick)
-            i = idx[rng.integers(idx.size)]
-            goal = np.array([float(xs[i]), float(ys[i])])
+            goal = np.array(freespace.draw_goal(
+                grid.free, grid.spec, start[:2], rng, pool=grid.pool,
+                min_distance=self._min_goal_distance, fallback_distance=self._goal_tol))
         return start, goal
 
     def _sense(self) -> None:
@@ -918,125 +868,30 @@ class OfficeNavEnv(gym.Env):
         return obs
 
     def _crop(self, pose: np.ndarray) -> np.ndarray:
-        """Egocentric, heading-aligned crop of the selected map (bilinear, ½ off the map)."""
+        """Egocentric, heading-aligned crop of the selected map (``mapview.egocentric_crop``).
+
+        Only the grid window under the rotated crop is fused.
+        """
         assert self._spec is not None
         n = self._map_size
-        half = (n - 1) / 2.0
-        res = self._res
-        ox, oy = self._spec.origin
-        gres = self._spec.resolution
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        k = res / gres
-        # Source pixel (col, row) of crop pixel (j, i); cv2 puts pixel centres on
-        # integers, the grid puts cell centres at origin + (idx + ½)·res.
-        m = np.array([
-            [c * k, -s * k, (pose[0] - ox) / gres - 0.5 - half * k * (c - s)],
-            [s * k, c * k, (pose[1] - oy) / gres - 0.5 - half * k * (s + c)],
-        ])
-        # Only the grid window under the rotated crop (its corners' bounding
-        # box, one cell of margin for the bilinear neighbours) is fused.
-        corners = m @ np.array([[0, n - 1, 0, n - 1], [0, 0, n - 1, n - 1], [1, 1, 1, 1]])
-        h, w = self._spec.shape
-        c0 = min(w, max(0, math.floor(corners[0].min()) - 1))
-        c1 = min(w, max(0, math.ceil(corners[0].max()) + 2))
-        r0 = min(h, max(0, math.floor(corners[1].min()) - 1))
-        r1 = min(h, max(0, math.ceil(corners[1].max()) + 2))
-        if c1 <= c0 or r1 <= r0:  # the whole crop is off the map
-            return np.full((n, n), UNKNOWN, np.float32)
+        window = mapview.crop_window(self._spec, pose, n, self._res)
+        if window is None:  # the whole crop is off the map
+            return np.full((n, n), mapview.UNKNOWN, np.float32)
         if self._map_cache is not None and self._map_cache[0] == self._steps:
-            grid = self._map_cache[1][r0:r1, c0:c1]
+            grid = self._map_cache[1][window]
         else:
-            grid = self.map_window(slice(r0, r1), slice(c0, c1))
-        m[0, 2] -= c0
-        m[1, 2] -= r0
-        out = cv2.warpAffine(
-            np.ascontiguousarray(grid, dtype=np.float32), m, (n, n),
-            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT, borderValue=UNKNOWN,
-        )
-        return np.clip(out, 0.0, 1.0, out=out)
+            grid = self.map_window(*window)
+        return mapview.egocentric_crop(grid, self._spec, pose, n, self._res, window=window)
 
     # ---------------------------------------------------------------- render
 
     def _draw(self) -> np.ndarray:
-        assert self._spec is not None
-        assert self._truth is not None
-        assert self._world is not None
-        spec = self._spec
-        scale = RENDER_PX_PER_M * spec.resolution  # pixels per cell
-        h_img = max(1, round(spec.shape[0] * scale))
-        w_img = max(1, round(spec.shape[1] * scale))
-        grid = self.current_map()
-        # Image rows run down, grid rows run up (row 0 = smallest y): flip.
-        gray = np.flipud((1.0 - grid) * 255.0).astype(np.uint8)
-        img = cv2.resize(gray, (w_img, h_img), interpolation=cv2.INTER_NEAREST)
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
-        edges = self._truth & ~ndimage.binary_erosion(self._truth)
-        edges = cv2.resize(np.flipud(edges).astype(np.uint8), (w_img, h_img),
-                           interpolation=cv2.INTER_NEAREST).astype(bool)
-        img[edges] = (img[edges] * 0.4 + np.array([40, 90, 230]) * 0.6).astype(np.uint8)
-        ox, oy = spec.origin
-
-        def px(x, y):
-            u = (np.asarray(x) - ox) * RENDER_PX_PER_M
-            v = h_img - 1 - (np.asarray(y) - oy) * RENDER_PX_PER_M  # image rows run down
-            return np.stack([u, v], axis=-1)
-
-        shift = 4  # sub-pixel precision for cv2 drawing
-        f = float(1 << shift)
-
-        def pts(a):
-            return np.round(np.asarray(a) * f).astype(np.int32)
-
-        overlay = img.copy()
-        scan = self._scan
-        half = scan.aperture / 2.0
-        for (x, y, th), r, miss in zip(scan.poses, scan.ranges, scan.no_echo, strict=True):
-            a = np.linspace(th - half, th + half, 7)
-            cone = np.vstack([[x, y], np.c_[x + r * np.cos(a), y + r * np.sin(a)]])
-            colour = (60, 200, 60) if miss else (230, 60, 60)
-            cv2.fillPoly(overlay, [pts(px(cone[:, 0], cone[:, 1]))], colour, cv2.LINE_AA, shift)
-        img = cv2.addWeighted(overlay, 0.25, img, 0.75, 0.0)
-        for (x, y, th), r, miss in zip(scan.poses, scan.ranges, scan.no_echo, strict=True):
-            if not miss:
-                a = np.linspace(th - half, th + half, 7)
-                arc = px(x + r * np.cos(a), y + r * np.sin(a))
-                cv2.polylines(img, [pts(arc)], False, (220, 30, 30), 2, cv2.LINE_AA, shift)
-        for lm in self._landmarks:
-            for u, v in px(lm.points[:, 0], lm.points[:, 1]):
-                cv2.circle(img, (int(u), int(v)), 2, (255, 150, 0), -1)
-        if self.planned_path is not None and len(self.planned_path) > 1:
-            path = np.asarray(self.planned_path, dtype=np.float64)
-            cv2.polylines(img, [pts(px(path[:, 0], path[:, 1]))], False, (220, 0, 220), 2,
-                          cv2.LINE_AA, shift)
-        g = px(*self._goal)
-        tol = self._goal_tol * RENDER_PX_PER_M
-        cv2.circle(img, tuple(pts(g)), round(tol * f), (0, 200, 220), 2, cv2.LINE_AA, shift)
-        cv2.drawMarker(img, tuple(int(t) for t in g), (0, 200, 220), cv2.MARKER_CROSS, 12, 2)
-        p = self.pose()
-        centre = px(p[0], p[1])
-        radius = self._robot_radius * RENDER_PX_PER_M
-        cv2.circle(img, tuple(pts(centre)), round(radius * f), (240, 200, 0), -1, cv2.LINE_AA,
-                   shift)
-        nose = px(p[0] + self._robot_radius * math.cos(p[2]),
-                  p[1] + self._robot_radius * math.sin(p[2]))
-        cv2.line(img, tuple(pts(centre)), tuple(pts(nose)), (0, 0, 0), 2, cv2.LINE_AA, shift)
-
+        img = mapview.draw_map(
+            self.current_map(), self._spec, truth=self._truth, scan=self._scan,
+            landmarks=self._landmarks, path=self.planned_path, goal=self._goal,
+            goal_tolerance=self._goal_tol, pose=self.pose(), robot_radius=self._robot_radius)
         # The camera view beside the map, scaled to the map's height.
         if self._frame is None or self._frame_step != self._steps:
             self._frame = self._stereo()
             self._frame_step = self._steps
-        return compose_frame(img, self._frame.left)
-
-
-def fusion_sonar_model(cfg: WorldConfig) -> fusion.SonarModel:
-    """Return the sonar inverse model matching a world's sonar ring.
-
-    Aperture, minimum and maximum range come from ``cfg``; the rest are
-    ``fusion.SonarModel``'s defaults (which widen ε to one cell on coarse grids).
-    """
-    return fusion.SonarModel(
-        aperture=math.radians(float(cfg.sonar_aperture_deg)),
-        min_range=float(cfg.sonar_min_range),
-        max_range=float(cfg.sonar_max_range),
-    )
+        return mapview.compose_frame(img, self._frame.left)

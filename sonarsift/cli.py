@@ -69,6 +69,13 @@ def _topics(text: str) -> tuple[str, ...]:
     return names
 
 
+def _families(text: str) -> tuple[str, ...]:
+    names = tuple(t.strip() for t in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected family names separated by commas, got {text!r}")
+    return names
+
+
 def _stereo(text: str) -> tuple[str, str] | bool:
     if text.strip().lower() == "none":
         return False
@@ -80,11 +87,14 @@ def _stereo(text: str) -> tuple[str, str] | bool:
 
 
 #: The presets' names, kept in sync with sonarsift.experiment.survey.PRESETS
-#: (tested) without importing numpy for --help; so are the survey modes and the
-#: scene generators (sonarsift.sim.SCENE_FAMILIES).
+#: (tested) without importing numpy for --help; so are the survey modes, the
+#: scene generators (sonarsift.sim.SCENE_FAMILIES) and the fusion rules
+#: (sonarsift.fusion.BAYES_RULES, DS_RULES).
 PRESET_NAMES = ("fast", "full", "tiny")
 SURVEY_MODES = ("auto", "route", "explore")
 FAMILIES = ("random", "corridor", "clutter", "maze", "rooms")
+BAYES_RULES = ("t_o", "logodds", "weighted_logodds")
+DS_RULES = ("dempster", "discounted")
 
 _SURVEY_HELP = (
     "how the survey drives: route (the scene's own survey route), explore (frontier "
@@ -100,6 +110,31 @@ _NO_ECHO_HELP = (
 )
 
 
+def _reliability(text: str) -> tuple[float, float]:
+    vals = _floats(2, "SONAR,SIFT: two numbers")(text)
+    if not all(0.0 <= v <= 1.0 for v in vals):
+        raise argparse.ArgumentTypeError(f"both factors must be in [0, 1], got {text!r}")
+    return vals
+
+
+def _add_fusion_options(p: argparse.ArgumentParser, default: str) -> None:
+    """Add the fusion-rule options; ``default`` ("... {}") says what applies without them."""
+    p.add_argument("--bayes-fusion", choices=BAYES_RULES, default=None,
+                   help="rule that fuses the Bayes sonar and SIFT grids: t_o (the paper's "
+                        "threshold rule; one sensor above T_o makes a cell occupied), logodds "
+                        "(Bayes' rule for independent sensors, the log-odds sum), "
+                        "weighted_logodds (the sum weighted by --reliability) "
+                        f"(default: {default.format('t_o')}; docs/model.md)")
+    p.add_argument("--ds-fusion", choices=DS_RULES, default=None,
+                   help="rule that fuses the Dempster-Shafer grids: dempster (Dempster's rule) "
+                        "or discounted (each sensor's masses discounted by its --reliability "
+                        f"first) (default: {default.format('dempster')})")
+    p.add_argument("--reliability", type=_reliability, default=None, metavar="SONAR,SIFT",
+                   help="reliability of the sonar and of the SIFT stereo, each in [0, 1], used "
+                        "by weighted_logodds and discounted (default: "
+                        f"{default.format('1,1')})")
+
+
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     """Add the options of every command that drives a survey: preset, no-echo, survey mode."""
     p.add_argument("--preset", choices=PRESET_NAMES, default="fast",
@@ -108,6 +143,11 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                         "tests (default: fast)")
     p.add_argument("--no-echo", choices=("skip", "free"), default="skip", help=_NO_ECHO_HELP)
     p.add_argument("--survey", choices=SURVEY_MODES, default="auto", help=_SURVEY_HELP)
+    p.add_argument("--sonar-model", choices=("paper", "calibrated"), default=None,
+                   help="sonar inverse model: paper (eqs. (1)-(3), corrected) or calibrated "
+                        "(P(occupied | range, bearing, offset) measured by sonarsift "
+                        "calibrate; the table ships with the package) (default: the "
+                        "preset's, paper; docs/model.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -133,6 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_seed, default=0, help="seed of noise, goal and planner "
                                                         "(default: 0)")
     _add_run_options(r)
+    _add_fusion_options(r, "the preset's, {}")
     r.add_argument("--out", default="sonarsift-out", help="output folder (default: sonarsift-out)")
     r.set_defaults(func=_cmd_reproduce)
 
@@ -150,6 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--address", default=None,
                    help="Ray cluster address (default: start a local Ray for the run)")
     _add_run_options(b)
+    _add_fusion_options(b, "the preset's, {}")
     b.add_argument("--family", choices=FAMILIES, default="random",
                    help="scene generator: random offices, or a scene family (corridor with "
                         "offices, cluttered open plan, maze, rooms with narrow doors); the "
@@ -179,8 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser("perf", help="run the speed benchmarks and print one table",
                        description="Run benchmarks/bench_*.py (world, fusion, stereo, planner, "
-                                   "env, bag) and print one table: what, figure, reference, ratio, "
-                                   "target.")
+                                   "env, bag, rays) and print one table: what, figure, reference, "
+                                   "ratio, target.")
     f.add_argument("--quick", action="store_true", help="fewer repeats")
     f.add_argument("--only", nargs="+", metavar="PART",
                    help="parts to run: world fusion stereo planner env bag")
@@ -208,6 +250,21 @@ def build_parser() -> argparse.ArgumentParser:
                           "to create, which must not exist")
     rec.set_defaults(func=_cmd_record)
 
+    cal = sub.add_parser("calibrate", help="measure the sonar inverse model on generated scenes",
+                         description="Survey generated scenes of each family (layout seeds far "
+                                     "from bench's), bin every sonar reading against the ground "
+                                     "truth, and write P(occupied | range, bearing, offset) as "
+                                     "a JSON table (fusion.calibration.SonarCalibration).")
+    cal.add_argument("--families", type=_families, metavar="F1,F2,...",
+                     help="scene families (default: every family)")
+    cal.add_argument("--seeds", type=_int, default=3, help="scenes per family (default 3)")
+    cal.add_argument("--preset", choices=PRESET_NAMES, default="fast",
+                     help="survey preset (default: fast)")
+    cal.add_argument("--workers", type=_int, default=None,
+                     help="worker processes (default: the CPU count)")
+    cal.add_argument("--out", required=True, help="the table to write, e.g. sonar.json")
+    cal.set_defaults(func=_cmd_calibrate)
+
     m = sub.add_parser("map", help="map a recording (no MuJoCo needed)",
                        description="Replay a recording (an .npz, or a ROS 1 or ROS 2 bag read "
                                    "with fusion.read_bag) through fusion.Mapper and write the "
@@ -228,16 +285,23 @@ def build_parser() -> argparse.ArgumentParser:
                         "else base_link)")
     m.add_argument("--resolution", type=float, default=None,
                    help="grid cell size in metres (default: the recording's)")
+    _add_fusion_options(m, "the recording's, else {}")
     m.add_argument("--out", required=True, help="output folder")
     m.set_defaults(func=_cmd_map)
     return p
+
+
+def _fusion_kwargs(a) -> dict:
+    return {"bayes_fusion": a.bayes_fusion, "ds_fusion": a.ds_fusion,
+            "reliability": a.reliability, "sonar_model": getattr(a, "sonar_model", None)}
 
 
 def _cmd_reproduce(a) -> int:
     from .experiment.reproduce import reproduce
 
     metrics = reproduce(a.out, scene=a.scene, start=a.start, goal=a.goal, seed=a.seed,
-                        preset=a.preset, no_echo=a.no_echo, survey=a.survey)
+                        preset=a.preset, no_echo=a.no_echo, survey=a.survey,
+                        **_fusion_kwargs(a))
     run = metrics["run"]
     brier = {k: v["brier"] for k, v in metrics["maps"].items()}
     print(f"wrote {a.out}/report.md, metrics.json and figures ({run['wall_total_s']:.1f} s; "
@@ -252,7 +316,7 @@ def _cmd_bench(a) -> int:
         return _bench_then_compare(a)
     res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers, backend=a.backend,
                 address=a.address, preset=a.preset, no_echo=a.no_echo, family=a.family,
-                survey=a.survey)
+                survey=a.survey, **_fusion_kwargs(a))
     print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
           f"{res['n_skipped']} already done)")
     return 0
@@ -329,7 +393,7 @@ def _bench_then_compare(a) -> int:
                                              for j in range(a.seeds)], (a.baseline, a.out))
         res = bench(a.out, scenes=a.scenes, seeds=a.seeds, workers=a.workers,
                     backend=a.backend, address=a.address, preset=a.preset, no_echo=a.no_echo,
-                    family=a.family, survey=a.survey)
+                    family=a.family, survey=a.survey, **_fusion_kwargs(a))
     except (ValueError, OSError, RuntimeError, MemoryError) as exc:
         return _compare_error(exc)
     print(f"wrote {a.out}/results.csv ({len(res['rows'])} rows; {res['n_run']} tasks run, "
@@ -357,8 +421,22 @@ def _cmd_record(a) -> int:
     if a.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {a.seed}")
     res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
-                 images=a.images, no_echo=a.no_echo, format=a.format, survey=a.survey)
+                 images=a.images, no_echo=a.no_echo, format=a.format, survey=a.survey,
+                 sonar_model=a.sonar_model)
     print(f"wrote {res['path']} ({res['n_scans']} scans, {res['n_frames']} stereo frames)")
+    return 0
+
+
+def _cmd_calibrate(a) -> int:
+    from .experiment.calibrate import calibrate
+
+    if a.workers is not None and a.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {a.workers}")
+    res = calibrate(a.out, families=a.families, seeds=a.seeds, preset=a.preset,
+                    workers=a.workers)
+    print(f"wrote {res['path']} ({res['tasks']} surveys, {res['n_scans']} scans, "
+          f"{res['samples']:,} samples, occupied share {res['prior']:.3f}, reliability of "
+          f"one reading {res['discount']:g})")
     return 0
 
 
@@ -368,7 +446,9 @@ def _cmd_map(a) -> int:
     if a.resolution is not None and not 0 < a.resolution < float("inf"):
         raise ValueError(f"--resolution must be a finite number > 0, got {a.resolution}")
     bag = {k: getattr(a, k) for k in ("sonar_topics", "odom_topic", "stereo", "base_frame")}
-    map_recording(a.recording, a.out, resolution=a.resolution, bag=bag)
+    rules = {k: v for k, v in (("bayes", a.bayes_fusion), ("ds", a.ds_fusion),
+                               ("reliability", a.reliability)) if v is not None}
+    map_recording(a.recording, a.out, resolution=a.resolution, bag=bag, fusion_rules=rules)
     print(f"wrote maps, figures and nav2 files to {a.out}")
     return 0
 

@@ -116,13 +116,19 @@ METRIC_INFO: dict[str, MetricInfo] = {
     "closed_success": MetricInfo(higher_is_better=True, binary=True),
     "closed_collision": MetricInfo(higher_is_better=False, binary=True),
     "closed_time_s": MetricInfo(higher_is_better=False),
+    "visible_brier": MetricInfo(higher_is_better=False),
+    "visible_cross_entropy": MetricInfo(higher_is_better=False),
+    "visible_auc": MetricInfo(higher_is_better=True),
+    "visible_balanced_accuracy": MetricInfo(higher_is_better=True),
+    "visible_iou_occupied": MetricInfo(higher_is_better=True),
 }
 
 #: Compared when ``--metric`` is not given: the map metrics and the yes/no
 #: outcomes. Path shape (length, clearance) is only meaningful next to success,
 #: and planning time depends on the machine, so those are compared on request.
 DEFAULT_METRICS = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied",
-                   "coverage", "success", "collision", "closed_success", "closed_collision")
+                   "coverage", "success", "collision", "closed_success", "closed_collision",
+                   "visible_brier", "visible_auc")
 
 VERDICTS = ("better", "worse", "no change")
 

@@ -26,7 +26,8 @@ RECORD_FORMATS = ("npz", "rosbag2")
 
 def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
            preset: str = "fast", images: bool = False, progress: bool = True,
-           no_echo: str | None = None, format: str = "npz", survey: str | None = None) -> dict:
+           no_echo: str | None = None, format: str = "npz", survey: str | None = None,
+           sonar_model: str | None = None) -> dict:
     """Drive the survey and save it to ``out`` (an ``.npz``).
 
     With ``format="rosbag2"``, ``out`` is a ROS 2 bag folder to create instead
@@ -47,7 +48,7 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
     from .report import check_writable
     from .survey import get_preset, make_survey_world, run_survey
 
-    pre = get_preset(preset, no_echo=no_echo, survey=survey)
+    pre = get_preset(preset, no_echo=no_echo, survey=survey, sonar_model=sonar_model)
     out = os.fspath(out)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
@@ -57,7 +58,8 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
         from .bag import record_bag
 
         return record_bag(out, scene=scene, start=start, seed=seed, preset=preset,
-                          progress=progress, no_echo=no_echo, survey=survey)
+                          progress=progress, no_echo=no_echo, survey=survey,
+                          sonar_model=sonar_model)
     if os.path.isdir(out):
         raise ValueError(f"recording path {out!r} is a folder; give a file name such as run.npz")
     check_writable(os.path.dirname(os.path.abspath(out)))
@@ -174,8 +176,10 @@ def _grid(build, what: str):
 def mapper_kwargs_from_settings(settings: dict, *, source=None) -> dict:
     """``Mapper`` keyword arguments rebuilt from a recording's settings (same as live).
 
-    The optional ``mapper`` object may hold ``t_o`` (a number) and
-    ``sonar_model`` / ``stereo_config`` (objects of ``fusion.SonarModel`` /
+    The optional ``mapper`` object may hold ``t_o`` (a number), ``fusion``
+    (the rules, ``fusion.FusionConfig.to_dict``'s object; a recording
+    without it was mapped by the paper's rules) and ``sonar_model`` /
+    ``stereo_config`` (objects of ``fusion.SonarModel`` /
     ``fusion.StereoConfig`` fields; other keys are ignored).
 
     Raises
@@ -198,6 +202,19 @@ def mapper_kwargs_from_settings(settings: dict, *, source=None) -> dict:
             raise ValueError(f"{where}settings 'mapper.t_o' must be a finite number, "
                              f"got {m['t_o']!r}")
         kwargs["t_o"] = float(m["t_o"])
+    if "fusion" in m:
+        fz = m["fusion"]
+        if not isinstance(fz, dict):
+            raise ValueError(f"{where}settings 'mapper.fusion' must be an object, got {_kind(fz)}")
+        if "t_o" in kwargs and "t_o" not in fz:
+            fz = {**fz, "t_o": kwargs["t_o"]}
+        try:
+            kwargs["fusion"] = fusion.FusionConfig.from_dict(fz)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}settings 'mapper.fusion': {exc}") from None
+        if kwargs.pop("t_o", kwargs["fusion"].t_o) != kwargs["fusion"].t_o:
+            raise ValueError(f"{where}settings 'mapper.t_o' {m['t_o']!r} differs from "
+                             f"'mapper.fusion.t_o' {kwargs['fusion'].t_o!r}")
     for key, cls in (("sonar_model", fusion.SonarModel), ("stereo_config", fusion.StereoConfig)):
         if key not in m:
             continue
@@ -254,12 +271,15 @@ def _check_map_out(out: str) -> None:
 
 
 def map_recording(path: str, out: str, *, resolution: float | None = None,
-                  bag: dict | None = None) -> dict:
+                  bag: dict | None = None, fusion_rules: dict | None = None) -> dict:
     """Replay the recording at ``path`` through the Mapper and write maps, figures and nav2 files.
 
     ``path`` is an ``.npz`` recording or a ROS bag (:func:`fusion.read_bag`,
     whose keyword arguments ``bag`` holds; the stereo landmarks of a bag are
-    detected from its images).
+    detected from its images). ``fusion_rules`` overrides fields of the
+    recording's fusion rules (``fusion.FusionConfig`` fields: ``bayes``,
+    ``ds``, ``t_o``, ``reliability``); the rules used are written to
+    ``map_info.json`` and the saved maps' settings.
 
     Outputs in ``out``: ``maps.npz`` (:func:`fusion.save_maps`), ``nav2/bayes_fused.{pgm,yaml}``
     and ``nav2/ds_fused.{pgm,yaml}``, ``maps_overview.png``, ``fig5_bayes_fused.png`` and
@@ -291,6 +311,16 @@ def map_recording(path: str, out: str, *, resolution: float | None = None,
     settings = dict(rec.settings or {})
     spec = spec_from_settings(settings, rec, resolution, source=path)
     kwargs = mapper_kwargs_from_settings(settings, source=path)
+    try:
+        rules = kwargs.pop("fusion", None) or fusion.FusionConfig(t_o=kwargs.pop("t_o", 0.9))
+        kwargs.pop("t_o", None)
+        if fusion_rules:
+            rules = dataclasses.replace(rules, **fusion_rules)
+    except ValueError as exc:  # a recorded T_o, or a rule, the fusion refuses
+        raise ValueError(f"{path}: {exc}") from None
+    except TypeError as exc:  # a key that is no FusionConfig field
+        raise ValueError(f"fusion_rules: {exc}") from None
+    kwargs["fusion"] = rules
     footprint = footprint_from_settings(settings, source=path)
     _check_map_out(out)
     try:
@@ -303,8 +333,11 @@ def map_recording(path: str, out: str, *, resolution: float | None = None,
         rows, cols = spec.shape
         raise MemoryError(f"{path}: the {rows} x {cols} grid at {spec.resolution:g} m does not "
                           f"fit in memory ({exc}); use a coarser resolution") from None
+    mapper_info = settings.get("mapper") if isinstance(settings.get("mapper"), dict) else {}
     fusion.save_maps(os.path.join(out, "maps.npz"), spec=spec, layers=maps,
-                     settings={"source": os.path.abspath(path), **settings})
+                     settings={"source": os.path.abspath(path), **settings,
+                               "mapper": {**mapper_info, "t_o": rules.t_o,
+                                          "fusion": rules.to_dict()}})
     nav2_dir = os.path.join(out, "nav2")
     os.makedirs(nav2_dir, exist_ok=True)
     fusion.export_nav2(maps["bayes_fused"], spec, os.path.join(nav2_dir, "bayes_fused"))
@@ -322,6 +355,7 @@ def map_recording(path: str, out: str, *, resolution: float | None = None,
     write_json(os.path.join(out, "map_info.json"),
                {"recording": os.path.abspath(path), "n_scans": len(rec.scans),
                 "n_landmarks": len(rec.landmarks), "n_frames": len(rec.frames),
+                "fusion": rules.to_dict(),
                 "spec": {"origin": list(spec.origin), "resolution": spec.resolution,
                          "shape": list(spec.shape)}})
     return {"maps": maps, "spec": spec, "mapper": mapper}

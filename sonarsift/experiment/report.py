@@ -135,6 +135,8 @@ def reproduce_report(metrics: dict, figures: dict[str, str], captions: dict[str,
         f"{info.get('n_frames')} stereo frames, survey {info.get('survey_time_s', 0):.0f} s "
         f"simulated; start {info.get('start')}, goal {info.get('goal')}.",
         "",
+        f"Fusion rules: {_rules_line(info.get('fusion'))}.",
+        "",
         "## Maps against the ground truth",
         "",
         "Scored over the cells each sensor set observed (lower Brier and cross-entropy are "
@@ -145,6 +147,33 @@ def reproduce_report(metrics: dict, figures: dict[str, str], captions: dict[str,
     lines.append(_table(("variant", *MAP_COLUMNS, "mean m(o,e)", "mean K"),
                         [(k, *(v.get(c) for c in MAP_COLUMNS), v.get("mean_ignorance"),
                           v.get("mean_conflict")) for k, v in maps.items()]))
+    vis = metrics.get("maps_visible")
+    if vis:
+        anchors = metrics.get("visible_anchors", {})
+        cells = metrics.get("visible_cells", {})
+        lines += ["", "## Maps over the cells a perfect sensor could have seen", "",
+                  "Each map scored over the cells a perfect sensor of its kind could have "
+                  "observed from the poses driven (sonar: the cones to R_max; SIFT: the "
+                  "camera's field of view to its depth limit; fused: either), ray-cast on the "
+                  "ground truth; a cell its sensors never updated counts at ½. Anchors over "
+                  "the same cells: `uninformed` is the all-½ map, `lidar` an ideal 360-beam "
+                  "planar range sensor on the same trajectory mapped the OctoMap way "
+                  "(docs/benchmarks.md).", ""]
+        cols = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied")
+        rows = [(k, cells.get(k.split("_", 1)[1]), *(v.get(c) for c in cols))
+                for k, v in vis.items()]
+        for sensors, per in anchors.items():
+            rows += [(f"{name} ({sensors})", cells.get(sensors), *(v.get(c) for c in cols))
+                     for name, v in per.items()]
+        lines.append(_table(("map", "cells", *cols), rows))
+    rules = metrics.get("fusion_rules")
+    if rules:
+        lines += ["", "## The fused maps under every fusion rule", "",
+                  "The same survey's grids fused by each rule (the table above and the paths "
+                  "use the run's rules); docs/model.md states each rule.", ""]
+        lines.append(_table(("method", "rule", *MAP_COLUMNS[:-1]),
+                            [(method, rule, *(v.get(c) for c in MAP_COLUMNS[:-1]))
+                             for method, per in rules.items() for rule, v in per.items()]))
     claim = metrics.get("claims", {})
     if claim:
         lines += ["", "## The paper's claims", ""]
@@ -164,6 +193,17 @@ def reproduce_report(metrics: dict, figures: dict[str, str], captions: dict[str,
     return "\n".join(lines) + "\n"
 
 
+def _rules_line(fusion) -> str:
+    """Describe the fusion settings of a run (a ``FusionConfig.to_dict`` object) in words."""
+    if not isinstance(fusion, dict):
+        return "the paper's (t_o, dempster)"
+    text = f"Bayes `{fusion.get('bayes')}`, DS `{fusion.get('ds')}`, T_o {fusion.get('t_o')}"
+    rel = fusion.get("reliability")
+    if isinstance(rel, list | tuple) and len(rel) == 2:
+        text += f", reliability sonar {rel[0]}, SIFT {rel[1]}"
+    return text
+
+
 def sweep_report(summary: dict, plots: Sequence[str]) -> str:
     """Build the Markdown summary of ``sonarsift bench``."""
     lines = [
@@ -180,12 +220,35 @@ def sweep_report(summary: dict, plots: Sequence[str]) -> str:
                             [(r["method"], r["sensors"], r["n"], r["mean"], r["ci_low"],
                               r["ci_high"]) for r in table]))
         lines.append("")
+    anchors = summary.get("visible_anchors")
+    if anchors:
+        lines += ["## Anchors of the visible-cells protocol", "",
+                  "`visible_*` metrics score each map over the cells a perfect sensor of its "
+                  "kind could have seen from the poses driven; over the same cells the all-½ "
+                  "map (`uninformed`) and an ideal 360-beam lidar on the same trajectory "
+                  "(`lidar`) score as below (means over tasks).", ""]
+        lines.append(_table(("sensors", "anchor", "n", "Brier", "AUC"),
+                            [(sensors, name, v.get("n"), v.get("brier"), v.get("auc"))
+                             for sensors, per in anchors.items() for name, v in per.items()]))
+        lines.append("")
     lines += ["## Paired differences Bayes − DS", "",
               "Same scene, seed and sensors; Wilcoxon signed-rank test (p-value; – where fewer "
               "than 2 pairs or all differences are 0).", ""]
     lines.append(_table(("metric", "sensors", "n", "mean diff", "95% CI low", "95% CI high", "p"),
                         [(r["metric"], r["sensors"], r["n"], r["mean"], r["ci_low"],
                           r["ci_high"], r["p_value"]) for r in summary["paired"]]))
+    rules = summary.get("fusion_rules")
+    if rules:
+        lines += ["", "## The fused maps under every fusion rule", "",
+                  f"Rows above: {_rules_line(summary.get('fusion'))}. Here every task's grids "
+                  "are fused by each rule (same surveys); `diff` is rule − the paper's rule "
+                  "(t_o for Bayes, dempster for DS) on the same task, with a Wilcoxon "
+                  "signed-rank p-value.", ""]
+        lines.append(_table(("method", "rule", "metric", "n", "mean", "95% CI low",
+                             "95% CI high", "diff", "p"),
+                            [(r["method"], r["rule"], r["metric"], r["n"], r["mean"],
+                              r["ci_low"], r["ci_high"], r["diff"], r["p_value"])
+                             for r in rules]))
     lines += ["", "## Plots", ""]
     lines += [f"![{p}]({p})" for p in plots]
     return "\n".join(lines) + "\n"

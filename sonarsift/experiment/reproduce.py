@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from .rules import score_fusion_rules
 from .survey import PLAN_MAPS, get_preset, judge_radius, plan_radius
 
 __all__ = ["reproduce"]
@@ -38,6 +39,10 @@ def reproduce(
     progress: bool = True,
     no_echo: str | None = None,
     survey: str | None = None,
+    bayes_fusion: str | None = None,
+    ds_fusion: str | None = None,
+    reliability: tuple[float, float] | None = None,
+    sonar_model: str | None = None,
 ) -> dict:
     """Run the experiment and write every output into ``out``.
 
@@ -64,6 +69,13 @@ def reproduce(
     survey : {"auto", "route", "explore"}, optional
         How the survey drives; the preset's by default (``auto``: the scene's
         own route where it ships one, else exploration).
+    bayes_fusion, ds_fusion, reliability : optional
+        The fusion rules of the maps (``Preset.bayes_fusion``,
+        ``Preset.ds_fusion``, ``Preset.reliability``); the preset's (the
+        paper's rules) by default. ``metrics.json["fusion_rules"]`` scores
+        the fused maps of this survey under every rule besides.
+    sonar_model : {"paper", "calibrated"}, optional
+        The sonar inverse model (``Preset.sonar_inverse``); the preset's by default.
 
     Returns
     -------
@@ -81,11 +93,12 @@ def reproduce(
         make_survey_world,
         plan_and_drive,
         run_survey,
-        score_maps,
         survey_metrics,
     )
+    from .visible import score_visible
 
-    pre = get_preset(preset, no_echo=no_echo, survey=survey)
+    pre = get_preset(preset, no_echo=no_echo, survey=survey, bayes_fusion=bayes_fusion,
+                     ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model)
     t0 = time.perf_counter()
     # Build the world first: an unknown scene or a bad start fails before anything is written.
     world = make_survey_world(scene, seed=seed, start=start, preset=pre)
@@ -108,7 +121,9 @@ def reproduce(
         if not bool(spec.contains(goal[0], goal[1])):
             raise ValueError(f"goal {goal} lies outside the map {spec.extent}")
         maps = mapper.maps()
-        map_scores = score_maps(mapper, truth, maps)
+        map_scores = fusion.score_mapper(mapper, truth, maps=maps)
+        visible = score_visible(survey, world, maps)
+        rule_scores = score_fusion_rules(mapper, truth)
         paths = plan_and_drive(world, maps, PLAN_MAPS, spec, truth, start_pose, goal, pre,
                                seed=seed, observed=mapper.observed("fused"))
         closed = {CLOSED_LOOP_MAPS[m]: drive_closed_loop(world, mapper, m, start_pose, goal, pre,
@@ -196,7 +211,9 @@ def reproduce(
             "scene": scene, "scene_name": getattr(world, "scene_name", scene), "seed": int(seed),
             "preset": pre.name, "resolution": spec.resolution, "start": list(start_pose),
             "goal": list(goal), "plan_robot_radius": plan_radius(world, pre),
-            "no_echo": pre.no_echo, "truth_robot_radius": judge_radius(world),
+            "no_echo": pre.no_echo, "sonar_model": pre.sonar_inverse,
+            "fusion": mapper.fusion.to_dict(),
+            "truth_robot_radius": judge_radius(world),
             "n_scans": survey.n_scans,
             "n_frames": survey.n_frames,
             "survey_reached_end": survey.reached, "survey_collision": survey.collided,
@@ -205,12 +222,16 @@ def reproduce(
         },
         "survey": survey_metrics(survey, explore_radii(world)[1]),
         "maps": map_scores,
+        "maps_visible": visible["maps"],
+        "visible_anchors": visible["anchors"],
+        "visible_cells": visible["visible_cells"],
         "paths": {k: {kk: vv for kk, vv in v.items() if kk not in ("path", "trajectory")}
                   for k, v in paths.items()},
         "closed_loop": {k: {kk: vv for kk, vv in v.items() if kk != "trajectory"}
                         for k, v in closed.items()},
         "claims": claims,
         "brier_on_sonar_cells": common,
+        "fusion_rules": rule_scores,
     }
     write_json(os.path.join(out, "metrics.json"), metrics)
     write_text(os.path.join(out, "report.md"), reproduce_report(metrics, figs, captions))

@@ -45,8 +45,6 @@ __all__ = [
     "plan_config",
     "plan_radius",
     "run_survey",
-    "score_maps",
-    "sonar_model_for",
     "steering_map",
     "survey_metrics",
     "survey_route",
@@ -125,6 +123,22 @@ class Preset:
         (``python -m sonarsift.benchmarks.study_no_echo``, docs/benchmarks.md).
     survey : {"auto", "route", "explore"}
         How the survey drives (:data:`SURVEY_MODES`).
+    bayes_fusion : {"t_o", "logodds", "weighted_logodds"}
+        Rule that fuses the Bayes sonar and SIFT grids
+        (``fusion.FusionConfig.bayes``); default the paper's T_o rule.
+    ds_fusion : {"dempster", "discounted"}
+        Rule that fuses the DS grids (``fusion.FusionConfig.ds``); default
+        Dempster's rule.
+    t_o : float
+        T_o of the "t_o" rule.
+    reliability : (float, float)
+        Reliability factors (sonar, SIFT) in [0, 1] of the rules
+        "weighted_logodds" and "discounted". An exploring survey steers by
+        the fused DS map, so there the DS rule also changes the drive.
+    sonar_inverse : {"paper", "calibrated"}
+        The sonar inverse model (``fusion.SonarModel.inverse``): the paper's
+        equations, or the measured table that ships with the package
+        (``sonarsift calibrate``, docs/model.md).
     """
 
     name: str
@@ -141,8 +155,23 @@ class Preset:
     plan_robot_radius: float | None = None
     no_echo: str = "skip"
     survey: str = "auto"
+    bayes_fusion: str = "t_o"
+    ds_fusion: str = "dempster"
+    t_o: float = 0.9
+    reliability: tuple[float, float] = (1.0, 1.0)
+    sonar_inverse: str = "paper"
 
     def __post_init__(self) -> None:
+        from ..fusion.sonar import INVERSE_MODELS
+
+        if self.sonar_inverse not in INVERSE_MODELS:
+            raise ValueError(f"sonar model must be one of {', '.join(INVERSE_MODELS)}, "
+                             f"got {self.sonar_inverse!r}")
+        # Validated (and normalised: a JSON list becomes a tuple) by the
+        # fusion's own config, so a preset cannot hold a rule the Mapper refuses.
+        cfg = self.fusion_config()
+        object.__setattr__(self, "t_o", cfg.t_o)
+        object.__setattr__(self, "reliability", cfg.reliability)
         if self.survey not in SURVEY_MODES:
             raise ValueError(f"survey mode must be one of {', '.join(SURVEY_MODES)}, "
                              f"got {self.survey!r}")
@@ -164,6 +193,19 @@ class Preset:
             raise ValueError(
                 f"preset plan_robot_radius must be >= 0, got {self.plan_robot_radius}")
 
+    def sonar_model(self):
+        """Return the ``fusion.SonarModel`` of this preset (inverse model, no-echo rule)."""
+        from ..fusion.sonar import SonarModel
+
+        return SonarModel(no_echo=self.no_echo, inverse=self.sonar_inverse)
+
+    def fusion_config(self):
+        """Return the ``fusion.FusionConfig`` of this preset's fusion settings."""
+        from ..fusion.combine import FusionConfig
+
+        return FusionConfig(bayes=self.bayes_fusion, ds=self.ds_fusion, t_o=self.t_o,
+                            reliability=self.reliability)
+
 
 # "fast" is what CI runs end to end (it must stay well inside a minute on 2
 # cores at the paper's 5 cm grid and full-size images, the savings coming
@@ -183,17 +225,24 @@ PRESETS: dict[str, Preset] = {
 }
 
 
-def get_preset(name: str, *, no_echo: str | None = None, survey: str | None = None) -> Preset:
+def get_preset(name: str, *, no_echo: str | None = None, survey: str | None = None,
+               bayes_fusion: str | None = None, ds_fusion: str | None = None,
+               reliability: tuple[float, float] | None = None,
+               sonar_model: str | None = None) -> Preset:
     """Return the preset called ``name`` (``ValueError`` naming the choices otherwise).
 
-    ``no_echo`` overrides the preset's no-echo rule (``"skip"`` or ``"free"``)
-    and ``survey`` its survey mode (:data:`SURVEY_MODES`).
+    ``no_echo`` overrides the preset's no-echo rule (``"skip"`` or ``"free"``),
+    ``survey`` its survey mode (:data:`SURVEY_MODES`), ``bayes_fusion``,
+    ``ds_fusion`` and ``reliability`` its fusion rules (see :class:`Preset`).
     """
     try:
         pre = PRESETS[name]
     except KeyError:
         raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}") from None
-    changes = {k: v for k, v in (("no_echo", no_echo), ("survey", survey)) if v is not None}
+    changes = {k: v for k, v in (("no_echo", no_echo), ("survey", survey),
+                                 ("bayes_fusion", bayes_fusion), ("ds_fusion", ds_fusion),
+                                 ("reliability", reliability),
+                                 ("sonar_inverse", sonar_model)) if v is not None}
     return dataclasses.replace(pre, **changes) if changes else pre
 
 
@@ -311,20 +360,15 @@ def choose_goal(truth: np.ndarray, spec, start_xy, rng: np.random.Generator, *,
                 margin: float = 0.15) -> tuple[float, float]:
     """Choose a goal reachable from ``start_xy`` on the ground truth, far from it.
 
-    Drawn (seeded) among the reachable cells with clearance of at least
-    ``robot_radius + margin`` whose straight-line distance from the start is
-    in the top quarter of those cells, so paths cross the office.
+    Drawn (seeded, :func:`planner.draw_goal`) among the reachable cells with
+    clearance of at least ``robot_radius + margin`` whose straight-line
+    distance from the start is in the top quarter of those cells, so paths
+    cross the office.
     """
     from .. import planner
 
     free = planner.free_for_robot(np.asarray(truth, bool), spec, robot_radius + margin)
-    comp = planner.reachable_component(free, spec, start_xy)
-    rows, cols = np.nonzero(comp)
-    x, y = spec.cell_to_world(rows, cols)
-    d = np.hypot(x - start_xy[0], y - start_xy[1])
-    far = np.nonzero(d >= np.quantile(d, 0.75))[0]
-    k = int(rng.choice(far))
-    return float(x[k]), float(y[k])
+    return planner.draw_goal(free, spec, start_xy, rng, far_quantile=0.75)
 
 
 @dataclass
@@ -350,25 +394,14 @@ class SurveyResult:
     sample_landmarks: Any = None
 
 
-def sonar_model_for(cfg, no_echo: str = "skip"):
-    """Build the sonar inverse model matching a world's sonar ring.
-
-    The env's model (``sim.env.fusion_sonar_model``: aperture and ranges from
-    the world's config; ε widened to one cell by the model itself on coarse
-    grids) with this run's no-echo rule, so the env and the benchmarks map
-    alike.
-    """
-    from ..sim.env import fusion_sonar_model
-
-    return dataclasses.replace(fusion_sonar_model(cfg), no_echo=no_echo)
-
-
 def mapper_settings(mapper) -> dict:
     """JSON-able settings of a Mapper (to rebuild an identical one on replay)."""
-    out: dict[str, Any] = {"t_o": float(mapper.t_o)}
+    out: dict[str, Any] = {"t_o": float(mapper.t_o), "fusion": mapper.fusion.to_dict()}
     for name in ("sonar_model", "stereo_config"):
         obj = getattr(mapper, name, None)
-        if obj is not None and dataclasses.is_dataclass(obj):
+        if obj is not None and hasattr(obj, "to_dict"):
+            out[name] = obj.to_dict()
+        elif obj is not None and dataclasses.is_dataclass(obj):
             out[name] = {k: _jsonable(v) for k, v in dataclasses.asdict(obj).items()}
     return out
 
@@ -528,8 +561,11 @@ def run_survey(
             preset.survey == "auto" and route is None and world.survey_route() is None)
     if not explore and route is None:
         route = survey_route(world, truth, spec, start[:2], preset)
-    mapper = fusion.Mapper(
-        spec, sonar_model=sonar_model_for(world.config, preset.no_echo))
+    # The world's scans carry the ring's aperture and ranges; the model is the
+    # env's (defaults) with this run's no-echo rule, so the env and the
+    # benchmarks map alike.
+    mapper = fusion.Mapper(spec, sonar_model=preset.sonar_model(),
+                           fusion=preset.fusion_config())
     if not explore:
         follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
         explorer = None
@@ -821,47 +857,7 @@ def _f(v) -> float:
         return float("nan")
 
 
-# --- map scores -----------------------------------------------------------
+# --- map variants {method}_{sensors} (fusion.score_mapper scores them) -----
 
 METHODS = ("bayes", "ds")
 SENSORS = ("sonar", "sift", "fused")
-
-
-def ds_layers(mapper, sensors: str) -> tuple[np.ndarray, np.ndarray]:
-    """DS masses (H, W, 3) and accumulated conflict (H, W) of one DS grid of ``mapper``."""
-    if sensors == "fused":
-        masses, k = mapper.ds_fused()
-        return np.asarray(masses), np.asarray(k)
-    grid = mapper.ds_sonar if sensors == "sonar" else mapper.ds_sift
-    return np.asarray(grid.masses), np.asarray(grid.conflict)
-
-
-def score_maps(mapper, truth: np.ndarray, maps: dict | None = None) -> dict[str, dict]:
-    """Map metrics of every variant ``{method}_{sensors}`` against the ground truth.
-
-    Each entry holds ``fusion.map_metrics`` over the cells that sensor set
-    observed (``brier``, ``cross_entropy``, ``auc``, ``balanced_accuracy``,
-    ``iou_occupied``, ``coverage``); DS entries add ``mean_ignorance`` (mean
-    m_oe) and ``mean_conflict`` (mean K) over the same cells.
-    """
-    from .. import fusion
-
-    truth = np.asarray(truth, dtype=bool)
-    maps = mapper.maps() if maps is None else maps
-    out: dict[str, dict] = {}
-    for method in METHODS:
-        for sensors in SENSORS:
-            key = f"{method}_{sensors}"
-            observed = np.asarray(mapper.observed(sensors), dtype=bool)
-            m = fusion.map_metrics(maps[key], truth, observed, free_space=~truth)
-            entry = {k: float(v) for k, v in m.items()}
-            if method == "ds":
-                masses, k = ds_layers(mapper, sensors)
-                if observed.any():
-                    entry["mean_ignorance"] = float(masses[..., 2][observed].mean())
-                    entry["mean_conflict"] = float(k[observed].mean())
-                else:
-                    entry["mean_ignorance"] = float("nan")
-                    entry["mean_conflict"] = float("nan")
-            out[key] = entry
-    return out

@@ -18,27 +18,26 @@ runs). Local workers end with the process that started them.
 
 from __future__ import annotations
 
-import contextlib
 import csv
+import dataclasses
 import io
 import json
 import math
 import os
 import re
-import signal
-import sys
-import threading
 import time
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from .pool import init_worker, run_local, run_ray
+from .rules import check_rule_scores, score_fusion_rules, summarize_rules
 from .survey import METHODS, SENSORS, get_preset
 
-__all__ = ["BENCH_VERSION", "METRICS", "bench", "die_with_parent", "run_task", "summarize"]
+__all__ = ["BENCH_VERSION", "METRICS", "bench", "run_task", "summarize"]
 
 #: Version of the results-folder format; bump when rows change meaning.
-BENCH_VERSION = 2
+BENCH_VERSION = 3
 
 MAP_METRICS = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied",
                "coverage", "mean_ignorance", "mean_conflict")
@@ -47,88 +46,28 @@ PLAN_METRICS = ("success", "plan_reached", "drive_reached", "collision", "length
                 "unknown_share")
 #: The closed-loop drive (fused rows only; None on the others).
 CLOSED_METRICS = ("closed_success", "closed_collision", "closed_time_s")
-METRICS = MAP_METRICS + PLAN_METRICS + CLOSED_METRICS
+#: The same map metrics over the cells a perfect sensor of the variant's kind
+#: could have seen (:mod:`sonarsift.experiment.visible`).
+VISIBLE_METRICS = ("visible_brier", "visible_cross_entropy", "visible_auc",
+                   "visible_balanced_accuracy", "visible_iou_occupied")
+METRICS = MAP_METRICS + PLAN_METRICS + CLOSED_METRICS + VISIBLE_METRICS
 #: Columns that depend on the machine's speed, not on the seeds.
 TIMING_COLUMNS = ("planning_time_s",)
 #: Metrics summarised with means, CIs and paired tests.
 SUMMARY_METRICS = ("brier", "cross_entropy", "auc", "balanced_accuracy", "iou_occupied",
                    "coverage", "success", "collision", "length_ratio", "min_clearance_m",
-                   "planning_time_s")
+                   "planning_time_s", "visible_brier", "visible_auc")
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                "NUMBA_NUM_THREADS", "LP_NUM_THREADS")
 #: Files ``bench`` writes into the results folder besides ``manifest.json`` and ``tasks/``.
 OUTPUT_FILES = ("results.csv", "results.json", "summary.json", "summary.md", "map_metrics.png",
                 "plan_metrics.png")
 _ROW_KEYS = ("scene", "seed", "method", "sensors")
 _TASK_FILE = re.compile(r"scene(\d+)_seed(\d+)\.json")
-#: ``prctl`` option: the signal a process gets when its parent dies (linux/prctl.h).
-_PR_SET_PDEATHSIG = 1
 
 
 def task_name(scene: int, seed: int) -> str:
     """File stem of one task's result."""
     return f"scene{scene:03d}_seed{seed:03d}"
-
-
-def _init_worker() -> None:
-    """Worker set-up: one thread per library, so W workers use W cores."""
-    for var in _THREAD_VARS:
-        os.environ[var] = "1"
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
-    except ImportError:  # pragma: no cover - cv2 is a dependency
-        pass
-
-
-def die_with_parent(parent_pid: int, *, use_prctl: bool = True, poll_s: float = 0.5) -> None:
-    """Make this process end when ``parent_pid``, its parent, does (even by SIGKILL).
-
-    A killed parent never shuts its pool down, and an idle pool worker waits
-    on its task queue for ever. On Linux the kernel sends this process SIGKILL
-    when its parent dies (``prctl(PR_SET_PDEATHSIG)``); everywhere a daemon
-    thread also checks every ``poll_s`` seconds whether ``os.getppid()`` is
-    still ``parent_pid`` (an orphan is adopted by another process) and ends
-    the process if not. A parent that died before this call is caught too.
-
-    Parameters
-    ----------
-    parent_pid : int
-        The process id of the parent when this process was started.
-    use_prctl : bool, default True
-        Ask the Linux kernel as well (ignored elsewhere).
-    poll_s : float, default 0.5
-        Seconds between the thread's checks (> 0).
-    """
-    if not poll_s > 0:
-        raise ValueError(f"poll_s must be > 0, got {poll_s!r}")
-    if use_prctl and sys.platform.startswith("linux"):
-        import ctypes
-
-        with contextlib.suppress(OSError, AttributeError):
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-
-    def orphaned() -> bool:
-        return os.getppid() != parent_pid
-
-    if orphaned():
-        os._exit(1)
-
-    def watch() -> None:
-        while not orphaned():
-            time.sleep(poll_s)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
-
-
-def _init_local_worker(parent_pid: int) -> None:
-    """Set up a local pool worker: one thread per library, and end with the parent."""
-    die_with_parent(parent_pid)
-    _init_worker()
 
 
 def run_task(task: dict) -> dict:
@@ -144,7 +83,8 @@ def run_task(task: dict) -> dict:
     dict
         ``task``, ``version``, ``rows`` (one dict per variant) and ``info``.
     """
-    _init_worker()
+    init_worker()
+    from .. import fusion
     from .survey import (
         choose_goal,
         drive_closed_loop,
@@ -152,11 +92,12 @@ def run_task(task: dict) -> dict:
         make_survey_world,
         plan_and_drive,
         run_survey,
-        score_maps,
     )
+    from .visible import score_visible
 
-    pre = get_preset(task["preset"], no_echo=task.get("no_echo", "free"),
-                     survey=task.get("survey", "auto"))
+    pre = dataclasses.replace(get_preset(task["preset"], no_echo=task.get("no_echo", "free"),
+                                         survey=task.get("survey", "auto")),
+                              **_task_fusion(task))
     scene, seed = int(task["scene"]), int(task["seed"])
     family = task.get("family", "random")
     t0 = time.perf_counter()
@@ -171,12 +112,14 @@ def run_task(task: dict) -> dict:
                                np.random.default_rng([scene, seed]),
                                robot_radius=judge_radius(world))
         maps = mapper.maps()
-        scores = score_maps(mapper, truth, maps)
+        scores = fusion.score_mapper(mapper, truth, maps=maps)
+        visible = score_visible(survey, world, maps)
         names = [f"{m}_{s}" for m in METHODS for s in SENSORS]
         paths = plan_and_drive(world, maps, names, spec, truth, survey.start, goal, pre,
                                seed=seed, observed=mapper.observed("fused"))
         closed = {m: drive_closed_loop(world, mapper, m, survey.start, goal, pre, seed=seed)
                   for m in METHODS}
+        rule_scores = score_fusion_rules(mapper, truth)
     rows = []
     for method in METHODS:
         for sensors in SENSORS:
@@ -190,6 +133,8 @@ def run_task(task: dict) -> dict:
             row["closed_success"] = None if c is None else c["success"]
             row["closed_collision"] = None if c is None else c["collision"]
             row["closed_time_s"] = None if c is None else c["time_s"]
+            for m in VISIBLE_METRICS:
+                row[m] = visible["maps"][key].get(m[len("visible_"):], float("nan"))
             rows.append(row)
     from .survey import explore_radii, survey_metrics
 
@@ -199,11 +144,25 @@ def run_task(task: dict) -> dict:
             "closed_loop": {m: {k: v for k, v in c.items() if k != "trajectory"}
                             for m, c in closed.items()},
             "start": list(survey.start), "goal": list(goal),
-            "wall_s": time.perf_counter() - t0}
+            "fusion_rules": rule_scores, "visible_anchors": visible["anchors"],
+            "visible_cells": visible["visible_cells"], "wall_s": time.perf_counter() - t0}
     return {"version": BENCH_VERSION, "task": dict(task), "rows": rows, "info": info}
 
 
 # --- results folder -------------------------------------------------------
+
+
+#: A task's fusion settings (``task["fusion"]``, the preset's fields) where a
+#: task or manifest of an older sonarsift has none: the rules it was run with.
+_FUSION_DEFAULTS = {"bayes_fusion": "t_o", "ds_fusion": "dempster", "t_o": 0.9,
+                    "reliability": [1.0, 1.0], "sonar_inverse": "paper"}
+
+
+def _task_fusion(task: dict) -> dict:
+    """Return the preset fields of a task's fusion settings (defaults where it has none)."""
+    fz = task.get("fusion")
+    fz = fz if isinstance(fz, dict) else {}
+    return {k: fz.get(k, v) for k, v in _FUSION_DEFAULTS.items()}
 
 
 def _settings(preset, family: str = "random") -> dict:
@@ -277,7 +236,12 @@ def _check_manifest(data, path: str, settings: dict) -> None:
             f"{version!r}, this sonarsift writes version {BENCH_VERSION}; use another --out")
     if not isinstance(data.get("settings"), dict):
         raise ValueError(f"{path}: 'settings' must be an object, got {_kind(data.get('settings'))}")
-    diffs = _differences(data["settings"], json.loads(json.dumps(settings)))
+    have = data["settings"]
+    if isinstance(have.get("preset"), dict):
+        # A folder written before the presets had fusion settings was run
+        # with the defaults: it resumes and compares as such.
+        have = {**have, "preset": {**_FUSION_DEFAULTS, **have["preset"]}}
+    diffs = _differences(have, json.loads(json.dumps(settings)))
     if diffs:
         more = f"; {len(diffs) - 3} more" if len(diffs) > 3 else ""
         raise ValueError(f"{path}: this results folder holds a run with other settings "
@@ -329,8 +293,13 @@ def _check_task(data, path: str, preset: dict) -> None:
     if os.path.basename(path) != name:
         raise bad(f"holds scene {scene} seed {seed}, whose file is {name}")
     # A task names its preset; the manifest holds the preset's every setting.
-    have = {"preset": task.get("preset"), "no_echo": task.get("no_echo", "free")}
-    want = {"preset": preset.get("name"), "no_echo": preset.get("no_echo", "free")}
+    # JSON round trips, so that a tuple of the preset equals the list read back.
+    have = json.loads(json.dumps({"preset": task.get("preset"),
+                                  "no_echo": task.get("no_echo", "free"),
+                                  "fusion": _task_fusion(task)}))
+    want = json.loads(json.dumps({
+        "preset": preset.get("name"), "no_echo": preset.get("no_echo", "free"),
+        "fusion": {k: preset.get(k, v) for k, v in _FUSION_DEFAULTS.items()}}))
     for key in have:
         if have[key] != want[key]:
             raise bad(f"was run with {key} {have[key]!r}, but the folder's manifest says "
@@ -365,6 +334,10 @@ def _check_task(data, path: str, preset: dict) -> None:
         raise bad(f"lacks the rows of {sorted(variants - seen)}")
     if not isinstance(data["info"], dict):
         raise bad(f"has 'info' {_kind(data['info'])}, not an object")
+    if "fusion_rules" in data["info"]:
+        problem = check_rule_scores(data["info"]["fusion_rules"])
+        if problem:
+            raise bad(f"has info {problem}")
 
 
 def _load_done(out: str, preset: dict) -> dict[str, dict]:
@@ -388,87 +361,6 @@ def _load_done(out: str, preset: dict) -> dict[str, dict]:
 
 
 # --- backends -------------------------------------------------------------
-
-
-def _run_local(tasks, workers: int, on_done, progress: bool) -> None:
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    from tqdm import tqdm
-
-    # Spawn, never fork: a forked child would inherit any GL context of the parent
-    # (and deadlock on it). Spawned workers inherit the environment, which BLAS and
-    # numba read when they load: one thread per library each. The pool starts its
-    # workers as tasks are submitted, all inside the block that sets it.
-    ctx = mp.get_context("spawn")
-    bar = tqdm(total=len(tasks), desc="bench", unit="task", disable=None if progress else True)
-    try:
-        with _one_thread_env():
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                       initializer=_init_local_worker, initargs=(os.getpid(),))
-            try:
-                pending = {pool.submit(run_task, t) for t in tasks}
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        on_done(fut.result())
-                        bar.update(1)
-            except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-            pool.shutdown(wait=True)
-    finally:
-        bar.close()
-
-
-@contextlib.contextmanager
-def _one_thread_env():
-    """Set the thread-count variables to 1 for the block, then restore them."""
-    saved = {var: os.environ.get(var) for var in _THREAD_VARS}
-    os.environ.update({var: "1" for var in _THREAD_VARS})
-    try:
-        yield
-    finally:
-        for var, value in saved.items():
-            if value is None:
-                os.environ.pop(var, None)
-            else:
-                os.environ[var] = value
-
-
-def _run_ray(tasks, workers: int, address: str | None, on_done, progress: bool) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--backend ray needs Ray: pip install 'sonarsift[ray]'") from None
-    from tqdm import tqdm
-
-    env = {var: "1" for var in _THREAD_VARS}
-    started = False
-    if not ray.is_initialized():
-        kwargs = {"runtime_env": {"env_vars": env}, "include_dashboard": False,
-                  "log_to_driver": False}
-        if address:
-            ray.init(address=address, **kwargs)
-        else:
-            ray.init(num_cpus=workers, **kwargs)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1)(run_task)
-        refs = [remote.remote(t) for t in tasks]
-        bar = tqdm(total=len(tasks), desc="bench (ray)", unit="task",
-                   disable=None if progress else True)
-        try:
-            while refs:
-                ready, refs = ray.wait(refs, num_returns=1)
-                for ref in ready:
-                    on_done(ray.get(ref))
-                    bar.update(1)
-        finally:
-            bar.close()
-    finally:
-        if started:
-            ray.shutdown()
 
 
 # --- summary --------------------------------------------------------------
@@ -559,6 +451,30 @@ def summarize(rows: Sequence[dict]) -> dict:
     return {"means": means, "paired": paired}
 
 
+def summarize_anchors(infos: Sequence[dict]) -> dict:
+    """Mean Brier and AUC of the visible-cells anchors per sensor set over the tasks.
+
+    ``{sensors: {anchor: {"brier", "auc", "n"}}}``; tasks without anchors
+    (results folders of older versions) are left out.
+    """
+    acc: dict = {}
+    for info in infos:
+        for sensors, per in (info.get("visible_anchors") or {}).items():
+            for name, m in per.items():
+                slot = acc.setdefault(sensors, {}).setdefault(name, {"brier": [], "auc": []})
+                for k in ("brier", "auc"):
+                    slot[k].append(_num(m.get(k)))
+    out: dict = {}
+    for sensors, per in acc.items():
+        for name, vals in per.items():
+            b, a = np.asarray(vals["brier"]), np.asarray(vals["auc"])
+            out.setdefault(sensors, {})[name] = {
+                "brier": float(np.nanmean(b)) if np.isfinite(b).any() else float("nan"),
+                "auc": float(np.nanmean(a)) if np.isfinite(a).any() else float("nan"),
+                "n": int(np.isfinite(b).sum())}
+    return out
+
+
 def _csv(rows: Sequence[dict]) -> str:
     buf = io.StringIO()
     cols = ["scene", "seed", "method", "sensors", *METRICS]
@@ -586,13 +502,19 @@ def bench(
     no_echo: str | None = None,
     family: str = "random",
     survey: str | None = None,
+    bayes_fusion: str | None = None,
+    ds_fusion: str | None = None,
+    reliability: tuple[float, float] | None = None,
+    sonar_model: str | None = None,
 ) -> dict:
     """Run (or resume) the sweep and write results, summary and plots into ``out``.
 
     ``family`` is the scene generator (one of ``sim.SCENE_FAMILIES``:
     ``"random"`` offices, ``"corridor"``, ...), layout seed = scene index;
-    ``no_echo`` and
-    ``survey`` override the preset's.
+    ``no_echo``, ``survey`` and the fusion settings ``bayes_fusion``,
+    ``ds_fusion``, ``reliability`` override the preset's. Whatever the
+    rules of the rows, each task also scores the fused maps under every
+    rule (``info.fusion_rules``, summarised in ``summary["fusion_rules"]``).
 
     Returns
     -------
@@ -626,12 +548,15 @@ def bench(
     if family not in sim.SCENE_FAMILIES:
         raise ValueError(f"--family must be one of {', '.join(sim.SCENE_FAMILIES)}, "
                          f"got {family!r}")
-    pre = get_preset(preset, no_echo=no_echo, survey=survey)
+    pre = get_preset(preset, no_echo=no_echo, survey=survey, bayes_fusion=bayes_fusion,
+                     ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model)
     settings = _settings(pre, family)
     _open_results(out, settings)
     done = _load_done(out, settings["preset"])
+    fusion = {"bayes_fusion": pre.bayes_fusion, "ds_fusion": pre.ds_fusion, "t_o": pre.t_o,
+              "reliability": list(pre.reliability), "sonar_inverse": pre.sonar_inverse}
     all_tasks = [{"scene": i, "seed": j, "preset": pre.name, "no_echo": pre.no_echo,
-                  "survey": pre.survey, "family": family}
+                  "survey": pre.survey, "family": family, "fusion": fusion}
                  for i in range(scenes) for j in range(seeds)]
     todo = [t for t in all_tasks if task_name(t["scene"], t["seed"]) not in done]
     from .report import write_json
@@ -644,14 +569,17 @@ def bench(
 
     if todo:
         if backend == "local":
-            _run_local(todo, workers, on_done, progress)
+            run_local(run_task, todo, workers, on_done, progress, desc="bench")
         else:
-            _run_ray(todo, workers, address, on_done, progress)
+            run_ray(run_task, todo, workers, address, on_done, progress, desc="bench")
     wanted = {task_name(t["scene"], t["seed"]) for t in all_tasks}
     rows = [r for name in sorted(wanted) for r in done[name]["rows"]]
     summary = summarize(rows)
     summary.update({"n_tasks": len(all_tasks), "n_scenes": scenes, "n_seeds": seeds,
-                    "preset": pre.name})
+                    "preset": pre.name, "fusion": pre.fusion_config().to_dict(),
+                    "fusion_rules": summarize_rules([done[n]["info"] for n in sorted(wanted)]),
+                    "visible_anchors": summarize_anchors([done[n]["info"]
+                                                          for n in sorted(wanted)])})
     from . import figures
     from .report import sweep_report, write_text
 

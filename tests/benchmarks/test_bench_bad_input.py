@@ -101,8 +101,8 @@ BAD_SETTINGS = [
     (_settings_with(**{"mapper.t_o": None}), "'mapper.t_o'"),
     (_settings_with(**{"mapper.t_o": 0.2}), "t_o"),
     (_settings_with(**{"mapper.sonar_model": [1, 2]}), "'mapper.sonar_model' must be an object"),
-    (_settings_with(**{"mapper.sonar_model": {"aperture": 10.0}}), "aperture"),
-    (_settings_with(**{"mapper.sonar_model": {"max_range": None}}), "'mapper.sonar_model'"),
+    (_settings_with(**{"mapper.sonar_model": {"epsilon": -1.0}}), "epsilon"),
+    (_settings_with(**{"mapper.sonar_model": {"no_echo_weight": None}}), "'mapper.sonar_model'"),
     (_settings_with(**{"mapper.stereo_config": {"ratio": "x"}}), "'mapper.stereo_config'"),
 ]
 
@@ -115,6 +115,20 @@ def test_map_of_a_malformed_recording_is_one_line_naming_it(cli, mapped, rec_set
     rc, stdout, err = cli("map", str(rec), "--out", str(out))
     _one_error_line(rc, stdout, err, str(rec), needle)
     assert snapshot(out) == before
+
+
+def test_an_old_recordings_sonar_geometry_in_the_model_settings_is_ignored():
+    """Settings written before the geometry moved to the scans still load, to the same model.
+
+    The scans carry aperture and ranges, so the model's old copies of them are
+    dropped, even values the scans would refuse.
+    """
+    inverse = {"epsilon": 0.2, "m_max": 0.9, "r_ref": 2.0, "no_echo": "free",
+               "no_echo_weight": 0.25}
+    for geometry in ({"aperture": 0.4363323, "min_range": 0.1, "max_range": 5.0},
+                     {"aperture": 10.0, "max_range": None}):
+        kwargs = mapper_kwargs_from_settings({"mapper": {"sonar_model": {**inverse, **geometry}}})
+        assert kwargs == {"sonar_model": fusion.SonarModel(**inverse)}
 
 
 @pytest.mark.parametrize("value", ["1e-5", "inf", "-1", "0", "nan"])
@@ -200,7 +214,7 @@ _MAPPERS = st.one_of(
     _json_values(),
     st.fixed_dictionaries({}, optional={
         "t_o": _NUMBERS,
-        "sonar_model": st.dictionaries(st.sampled_from(["aperture", "max_range", "no_echo",
+        "sonar_model": st.dictionaries(st.sampled_from(["aperture", "no_echo_weight", "no_echo",
                                                         "epsilon", "other"]), _json_values(),
                                        max_size=3) | _json_values(),
         "stereo_config": st.dictionaries(st.sampled_from(["ratio", "d_min", "n_features",
@@ -508,7 +522,7 @@ def _alive(pid: int) -> bool:
 
 _GRANDCHILD = (
     "import os, sys, time\n"
-    "from sonarsift.experiment.sweep import die_with_parent\n"
+    "from sonarsift.experiment.pool import die_with_parent\n"
     "die_with_parent(os.getppid(), use_prctl={prctl}, poll_s={poll})\n"
     "print('ready', flush=True)\n"
     "time.sleep(120)\n"

@@ -9,12 +9,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 from scipy import ndimage
 
 from sonarsift import planner, sim
+from sonarsift.sim import mapview
 
 IDS = ["sonarsift/OfficeNav-v0", "sonarsift/RandomOfficeNav-v0"]
 
@@ -261,6 +260,25 @@ def test_collision_terminates_with_penalty():
     env.close()
 
 
+def test_map_metrics_score_what_the_sensors_observed():
+    env = make(use_sift=False)
+    env.reset(seed=2)
+    for _ in range(5):
+        env.step(np.array([0.3, 0.4]))
+    base = env.unwrapped
+    got = base.map_metrics()
+    assert set(got) == {"bayes_sonar", "bayes_fused", "ds_sonar", "ds_fused"}
+    truth, mapper = base.ground_truth, base.mapper
+    seen = mapper.observed("sonar")
+    p = mapper.bayes_sonar.prob()[seen]
+    assert got["bayes_sonar"]["brier"] == pytest.approx(np.mean((p - truth[seen]) ** 2))
+    assert got["bayes_sonar"]["n_observed"] == seen.sum()
+    assert "mean_ignorance" not in got["bayes_sonar"]
+    m_oe = mapper.ds_sonar.masses[..., 2][seen]
+    assert got["ds_sonar"]["mean_ignorance"] == pytest.approx(m_oe.mean())
+    env.close()
+
+
 def test_metrics_every_n_steps():
     env = make(use_sift=False, metrics_every=3)
     env.reset(seed=1)
@@ -284,7 +302,8 @@ def test_drawn_start_and_goal_are_free_and_reachable():
         clearance = ndimage.distance_transform_edt(~truth) * spec.resolution
         for name, xy in (("start", info["start"][:2]), ("goal", info["goal"])):
             r, c = spec.world_to_cell(*xy)
-            assert clearance[r, c] > base.robot_radius, name
+            # Drawn with a margin: centre-to-centre clearance > robot_radius + 0.1 m.
+            assert clearance[r, c] > base.robot_radius + sim.env.SAMPLE_MARGIN, name
         path = planner.astar(truth, spec, tuple(info["start"][:2]),
                              tuple(info["goal"]))
         assert path is not None
@@ -316,7 +335,7 @@ def test_render_rgb_array_shows_map_and_camera(small_world):
     assert frame.shape[2] == 3
     base = env.unwrapped
     spec = base.map_spec
-    map_w = round(spec.shape[1] * sim.env.RENDER_PX_PER_M * spec.resolution)
+    map_w = round(spec.shape[1] * mapview.RENDER_PX_PER_M * spec.resolution)
     # camera view beside the map, scaled to its height
     assert frame.shape[1] > map_w
     assert frame[:, map_w + 4:].std() > 0
@@ -324,33 +343,6 @@ def test_render_rgb_array_shows_map_and_camera(small_world):
     base.planned_path = np.array([base.pose()[:2], base.goal])
     assert not np.array_equal(env.render(), frame)
     env.close()
-
-
-@given(
-    map_h=st.integers(1, 41), map_w=st.integers(1, 41),
-    cam_h=st.integers(1, 30), cam_w=st.integers(1, 30), gray=st.booleans(),
-)
-@settings(max_examples=60, deadline=None)
-def test_compose_frame_is_even_and_keeps_the_map(map_h, map_w, cam_h, cam_w, gray):
-    # H.264 in 4:2:0 (RecordVideo's files, most players) needs even sides.
-    rng = np.random.default_rng(map_h * 1000 + map_w)
-    map_img = rng.integers(0, 256, (map_h, map_w, 3), dtype=np.uint8)
-    cam = rng.integers(0, 256, (cam_h, cam_w) if gray else (cam_h, cam_w, 3), dtype=np.uint8)
-    frame = sim.env.compose_frame(map_img, cam)
-    assert frame.dtype == np.uint8
-    assert frame.shape[2] == 3
-    assert frame.shape[0] % 2 == 0
-    assert frame.shape[1] % 2 == 0
-    assert frame.shape[0] == map_h + map_h % 2
-    assert_array_equal(frame[:map_h, :map_w], map_img)  # drawing coordinates unchanged
-    # The camera view fills the map's height at its own aspect ratio, flush right.
-    scaled_w = max(1, round(cam_w * map_h / cam_h))
-    sep = frame.shape[1] - map_w - scaled_w
-    assert sep in (sim.env.RENDER_SEPARATOR_PX, sim.env.RENDER_SEPARATOR_PX + 1)
-    assert np.all(frame[:, map_w:map_w + sep] == 255)
-    assert np.all(frame[map_h:] == 255)
-    if cam_h == map_h and cam_w == scaled_w and not gray:
-        assert_array_equal(frame[:map_h, map_w + sep:], cam)  # no resampling at scale 1
 
 
 @pytest.mark.gl

@@ -216,13 +216,16 @@ def test_corridor_stays_free_after_1000_contradicting_readings(phi_o):
     assert c.maps()["ds_fused"].flat[CORRIDOR_CELLS].min() > 0.9
 
 
+#: The sonar of the scans below: Ψ 25°, μ 0.1 m, R_max 4 m.
+SONAR = dict(aperture=math.radians(25.0), min_range=0.1, max_range=4.0)
+
+
 def echo_scans(n):
     """Scans whose echo band lands on the corridor: a sonar at y = 1 facing +y, echo at 2 m."""
-    model = SonarModel(max_range=4.0)
+    model = SonarModel()
     xs = np.linspace(1.5, 5.5, 9)
     poses = np.column_stack([xs, np.full(xs.size, 1.0), np.full(xs.size, math.pi / 2)])
-    scan = SonarScan(np.full(xs.size, 2.0), poses, model.aperture, model.min_range,
-                     model.max_range)
+    scan = SonarScan(np.full(xs.size, 2.0), poses, **SONAR)
     return model, [scan] * n
 
 
@@ -252,12 +255,11 @@ def test_corridor_stays_free_under_sonar_echoes_and_methods_agree():
 
 def test_a_wall_the_robot_brushed_is_not_erased():
     """Wall cells the footprint only partly covers keep every bit of their state."""
-    model = SonarModel(max_range=4.0)
+    model = SonarModel()
     # A wall along y in [3.5, 3.75] (row 14) seen from below: echoes at 1.5 m.
     xs = np.linspace(1.5, 5.5, 9)
     poses = np.column_stack([xs, np.full(xs.size, 2.0), np.full(xs.size, math.pi / 2)])
-    scan = SonarScan(np.full(xs.size, 1.5), poses, model.aperture, model.min_range,
-                     model.max_range)
+    scan = SonarScan(np.full(xs.size, 1.5), poses, **SONAR)
     m = Mapper(SPEC, sonar_model=model)
     for _ in range(20):
         m.add_scan(scan)

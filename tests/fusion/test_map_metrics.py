@@ -1,4 +1,4 @@
-"""Map metrics against hand-computed answers and brute-force definitions."""
+"""Map metrics and Mapper scores against hand-computed answers and brute-force definitions."""
 
 from __future__ import annotations
 
@@ -9,7 +9,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sonarsift.fusion import map_metrics
+from sonarsift.fusion import (
+    GridSpec,
+    Landmarks,
+    Mapper,
+    SonarModel,
+    SonarScan,
+    ds_combine,
+    map_metrics,
+    score_mapper,
+)
 
 TRUTH = np.array([[True, False, False],
                   [False, True, False]])
@@ -136,3 +145,100 @@ def test_auc_invariant_to_monotone_transform(seed):
     y[:2] = (True, False)
     p = rng.random(50)
     assert map_metrics(p, y)["auc"] == pytest.approx(map_metrics(p**3, y)["auc"], abs=1e-12)
+
+
+# ----------------------------------------------------------------- score_mapper
+
+WALL_SPEC = GridSpec(origin=(-1.0, -1.5), resolution=0.1, shape=(30, 45))  # x −1..3.5
+WALL_X = 2.5
+
+
+def _wall_mapper() -> tuple[Mapper, np.ndarray]:
+    """A Mapper fed sonar scans and one landmark frame of the wall x = WALL_X."""
+    truth = np.zeros(WALL_SPEC.shape, bool)
+    truth[:, 35:] = True  # cells with centres x ≥ 2.55; the wall face lies at x = 2.5
+    mapper = Mapper(WALL_SPEC, sonar_model=SonarModel())
+    aperture = math.radians(25.0)
+    for t, y in enumerate(np.linspace(-0.8, 0.8, 5)):
+        angles = np.radians([-20.0, 0.0, 20.0, 180.0])
+        poses = [(0.0, y, a) for a in angles]
+        # Straight ahead the echo comes from the wall's nearest point; the
+        # backward beam sees nothing within range.
+        ranges = [WALL_X / math.cos(max(abs(a) - aperture / 2, 0.0)) if abs(a) < 1 else 3.0
+                  for a in angles]
+        mapper.add_scan(SonarScan(ranges, poses, aperture, 0.1, 3.0,
+                                  no_echo=[abs(a) > 1 for a in angles], time=0.1 * t))
+    pts = np.column_stack([np.full(7, WALL_X + 0.02), np.linspace(-0.6, 0.6, 7), np.full(7, 0.4)])
+    cov = np.tile(np.eye(3) * 0.03**2, (7, 1, 1))
+    mapper.add_landmarks(Landmarks(pts, cov, camera=(0.0, 0.0, 0.4)))
+    return mapper, truth
+
+
+def test_score_mapper_scores_every_variant_over_its_sensors_cells():
+    mapper, truth = _wall_mapper()
+    got = score_mapper(mapper, truth)
+    names = [f"{m}_{s}" for m in ("bayes", "ds") for s in ("sonar", "sift", "fused")]
+    assert list(got) == names
+    masses = {"sonar": mapper.ds_sonar.masses, "sift": mapper.ds_sift.masses,
+              "fused": ds_combine(mapper.ds_sonar.masses, mapper.ds_sift.masses)[0]}
+    conflict = {"sonar": mapper.ds_sonar.conflict, "sift": mapper.ds_sift.conflict,
+                "fused": ds_combine(mapper.ds_sonar.masses, mapper.ds_sift.masses)[1]}
+    seen = {"sonar": mapper.bayes_sonar.observed, "sift": mapper.bayes_sift.observed}
+    seen["fused"] = seen["sonar"] | seen["sift"]
+    maps = mapper.maps()
+    for name in names:
+        method, sensors = name.split("_")
+        mask = seen[sensors]
+        assert mask.any()
+        p, y = maps[name][mask].astype(np.float64), truth[mask]
+        entry = got[name]
+        assert entry["n_observed"] == mask.sum()
+        assert entry["brier"] == pytest.approx(np.mean((p - y) ** 2), abs=1e-12)
+        assert entry["coverage"] == pytest.approx((mask & ~truth).sum() / (~truth).sum())
+        if method == "ds":
+            assert entry["mean_ignorance"] == pytest.approx(masses[sensors][..., 2][mask].mean())
+            assert entry["mean_conflict"] == pytest.approx(conflict[sensors][mask].mean())
+        else:
+            assert "mean_ignorance" not in entry
+            assert "mean_conflict" not in entry
+
+
+def test_score_mapper_takes_the_maps_sensor_sets_and_cells_it_is_given():
+    mapper, truth = _wall_mapper()
+    maps = dict(mapper.maps())
+    maps["bayes_sonar"] = np.full(WALL_SPEC.shape, 0.5, np.float32)
+    got = score_mapper(mapper, truth, maps=maps, sensors=("sonar",))
+    assert list(got) == ["bayes_sonar", "ds_sonar"]
+    assert got["bayes_sonar"]["brier"] == 0.25  # the all-½ map, whatever the cells
+    # Another scoring protocol: its own cells per sensor set.
+    column = np.zeros(WALL_SPEC.shape, bool)
+    column[:, 20] = True  # x = 1.05: free, and seen by the sonar
+    none = np.zeros(WALL_SPEC.shape, bool)
+    got = score_mapper(mapper, truth, sensors=("sonar", "fused"),
+                       cells={"sonar": column, "fused": none})
+    assert got["ds_sonar"]["n_observed"] == WALL_SPEC.shape[0]
+    p = mapper.ds_sonar.pignistic()[column].astype(np.float64)
+    assert got["ds_sonar"]["brier"] == pytest.approx(np.mean(p**2), abs=1e-12)
+    assert got["ds_sonar"]["mean_ignorance"] == pytest.approx(
+        mapper.ds_sonar.masses[..., 2][column].mean())
+    assert got["ds_fused"]["n_observed"] == 0
+    assert got["ds_fused"]["coverage"] == 0.0
+    assert math.isnan(got["ds_fused"]["mean_ignorance"])
+    assert math.isnan(got["ds_fused"]["mean_conflict"])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"sensors": ("lidar",)}, "sensors"),
+        ({"sensors": ()}, "sensors"),
+        ({"sensors": ("sonar", "sift"), "cells": {"sonar": np.ones((30, 45), bool)}},
+         "no mask for"),
+        ({"sensors": ("sonar",), "cells": {"sonar": np.ones((3, 3), bool)}}, "shape"),
+        ({"sensors": ("sonar",), "cells": {"sonar": np.full((30, 45), 0.5)}}, "bool"),
+    ],
+)
+def test_score_mapper_bad_input(kwargs, message):
+    mapper, truth = _wall_mapper()
+    with pytest.raises(ValueError, match=message):
+        score_mapper(mapper, truth, **kwargs)

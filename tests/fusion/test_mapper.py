@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from sonarsift.fusion import (
     BayesGrid,
     DSGrid,
+    FusionConfig,
     GridSpec,
     Landmarks,
     Mapper,
@@ -23,10 +24,12 @@ from sonarsift.fusion.mapper import MAP_NAMES, PLANNING_MAPS, planning_map
 WALL_X = 3.0
 SPEC = GridSpec(origin=(-1.0, -3.0), resolution=0.05, shape=(120, 120))  # x -1..5, y -3..3
 MODEL = SonarModel()
+# The sonar's geometry (the scans carry it), written out here.
+APERTURE, MIN_RANGE, MAX_RANGE = math.radians(25.0), 0.1, 5.0
 ANGLES = np.radians([-90, -50, -30, -10, 10, 30, 50, 90, 180])
 
 
-def first_echo(x, y, th, half=MODEL.aperture / 2, rmax=MODEL.max_range):
+def first_echo(x, y, th, half=APERTURE / 2, rmax=MAX_RANGE):
     """Nearest point of the wall x = WALL_X inside the cone, or None (no echo)."""
     d = WALL_X - x
     if d <= 0:
@@ -49,10 +52,10 @@ def sweep():
             px, py = x + 0.2 * math.cos(a), y + 0.2 * math.sin(a)
             r = first_echo(px, py, a)
             poses.append((px, py, a))
-            ranges.append(MODEL.max_range if r is None else r)
+            ranges.append(MAX_RANGE if r is None else r)
             no_echo.append(r is None)
-        scans.append(SonarScan(ranges, poses, MODEL.aperture, MODEL.min_range,
-                               MODEL.max_range, no_echo=no_echo, time=0.1 * t))
+        scans.append(SonarScan(ranges, poses, APERTURE, MIN_RANGE, MAX_RANGE, no_echo=no_echo,
+                               time=0.1 * t))
     return scans
 
 
@@ -166,7 +169,7 @@ def test_mapper_bad_input():
     m = Mapper(SPEC)
     with pytest.raises(ValueError, match="sensors"):
         m.observed("lidar")
-    bad = SonarScan([np.nan], [(0.0, 0.0, 0.0)], MODEL.aperture, 0.1, 5.0, no_echo=[False])
+    bad = SonarScan([np.nan], [(0.0, 0.0, 0.0)], APERTURE, 0.1, 5.0, no_echo=[False])
     with pytest.raises(ValueError, match="sonar range 0"):
         m.add_scan(bad)
     assert not m.observed("sonar").any()
@@ -308,3 +311,141 @@ def test_window_and_layer_errors():
         m.layer("bayes_fused", window=slice(0, 2))
     with pytest.raises(ValueError, match="no map"):
         m.layer("bayes_lidar")
+
+
+# --------------------------------------------------------------------------- fusion rules
+
+
+def clamp_odds(p, q, lo=0.12, hi=0.97):
+    """Bayes' rule for two independent grids, prior 1/2, clipped to the grids' clamp."""
+    odds = (p / (1 - p)) * (q / (1 - q))
+    f = odds / (1 + odds)
+    return min(max(f, lo), hi)
+
+
+def discounted(m, a):
+    return (a * m[0], a * m[1], 1 - a + a * m[2])
+
+
+def test_default_fusion_is_the_papers_and_t_o_is_kept():
+    m = Mapper(TINY)
+    assert m.fusion == FusionConfig()
+    assert m.t_o == 0.9
+    assert Mapper(TINY, t_o=0.7).fusion == FusionConfig(t_o=0.7)
+    assert Mapper(TINY, t_o=0.8, fusion=FusionConfig(t_o=0.8)).t_o == 0.8
+    with pytest.raises(ValueError, match=r"differs from fusion\.t_o"):
+        Mapper(TINY, t_o=0.7, fusion=FusionConfig(t_o=0.8))
+    with pytest.raises(ValueError, match="FusionConfig"):
+        Mapper(TINY, fusion="logodds")
+    with pytest.raises(ValueError, match="FusionConfig"):
+        m.with_fusion({"bayes": "logodds"})
+
+
+def test_logodds_rule_on_hand_made_grids():
+    m = hand_made_mapper().with_fusion(FusionConfig(bayes="logodds"))
+    want = [clamp_odds(p, q) for p, q in zip(P_SONAR, P_SIFT, strict=True)]
+    np.testing.assert_allclose(m.bayes_fused()[0], want, atol=1e-6)
+    # The T_o rule's cell 3 (sonar 0.95 > T_o) is 1; the sum stays within the clamp.
+    assert hand_made_mapper().bayes_fused()[0, 3] == 1.0
+    assert m.bayes_fused()[0, 3] == pytest.approx(0.95, abs=1e-6)
+    np.testing.assert_array_equal(m.maps()["bayes_fused"], m.bayes_fused())
+    np.testing.assert_array_equal(m.planning_map("bayes_fused"), m.bayes_fused())
+    np.testing.assert_array_equal(m.fused_window("bayes", slice(None), slice(1, 3)),
+                                  m.bayes_fused()[:, 1:3])
+
+
+def test_weighted_logodds_and_discounted_rules_on_hand_made_grids():
+    rel = (0.5, 0.8)
+    m = hand_made_mapper().with_fusion(FusionConfig("weighted_logodds", "discounted",
+                                                    reliability=rel))
+    lo = [rel[0] * math.log(p / (1 - p)) + rel[1] * math.log(q / (1 - q))
+          for p, q in zip(P_SONAR, P_SIFT, strict=True)]
+    want = [min(max(1 / (1 + math.exp(-v)), 0.12), 0.97) for v in lo]
+    np.testing.assert_allclose(m.bayes_fused()[0], want, atol=1e-6)
+    fused = [dempster(discounted(a, rel[0]), discounted(b, rel[1]))
+             for a, b in zip(M_SONAR, M_SIFT, strict=True)]
+    masses, k = m.ds_fused()
+    np.testing.assert_allclose(masses[0], fused, atol=2e-6)
+    want_k = [rel[0] * rel[1] * (a[0] * b[1] + a[1] * b[0])
+              for a, b in zip(M_SONAR, M_SIFT, strict=True)]
+    np.testing.assert_allclose(k[0], want_k, atol=2e-6)
+    maps = m.maps()
+    np.testing.assert_allclose(maps["ds_fused"][0], [o + u / 2 for o, e, u in fused], atol=2e-6)
+    np.testing.assert_allclose(m.planning_map("ds_m_e")[0], [1 - e for o, e, u in fused],
+                               atol=2e-6)
+
+
+def test_with_fusion_shares_the_grids():
+    base = hand_made_mapper()
+    view = base.with_fusion(FusionConfig(bayes="logodds", ds="discounted", reliability=(0.5, 0.5)))
+    assert base.fusion == FusionConfig()  # unchanged
+    view.ds_sonar.masses[0, 1] = (0.9, 0.0, 0.1)  # evidence through the view ...
+    assert base.ds_sonar.masses[0, 1, 0] == pytest.approx(0.9)  # ... is the base's
+    # Unit factors: the reliability rules are the plain ones, bit for bit.
+    same = base.with_fusion(FusionConfig("weighted_logodds", "discounted"))
+    plain = base.with_fusion(FusionConfig("logodds", "dempster"))
+    for k in MAP_NAMES:
+        np.testing.assert_array_equal(same.maps()[k], plain.maps()[k], err_msg=k)
+    np.testing.assert_array_equal(plain.maps()["ds_fused"], base.maps()["ds_fused"])
+
+
+def test_logodds_counts_the_footprint_once_and_keeps_the_certified_bound():
+    m = Mapper(SPEC, sonar_model=MODEL, fusion=FusionConfig(bayes="logodds"))
+    outline = [(-0.2, -0.2), (0.2, -0.2), (0.2, 0.2), (-0.2, 0.2)]
+    m.add_footprint((0.0, 0.0, 0.0), outline)
+    cert = m.certified
+    eps = m.footprint_error
+    fused = m.bayes_fused()
+    # No sensor evidence yet: the fused map is the footprint's P_s = eps, once
+    # (the T_o rule multiplies the odds of both grids: about eps squared).
+    np.testing.assert_allclose(fused[cert], eps, rtol=1e-4)
+    t_o = m.with_fusion(FusionConfig()).bayes_fused()
+    np.testing.assert_allclose(t_o[cert], eps**2 / (eps**2 + (1 - eps) ** 2), rtol=1e-3)
+    # Saturated "occupied" evidence in both grids cannot lift a certified cell.
+    for g in (m.bayes_sonar, m.bayes_sift):
+        g.log_odds[cert] = g.lo_max + g.lo_footprint
+    assert m.bayes_fused()[cert].max() <= m.certified_max + 1e-6
+    assert m.bayes_fused()[cert].max() == pytest.approx(m.certified_max, rel=1e-4)
+    assert m.bayes_fused()[~cert].max() == pytest.approx(0.5)
+
+
+@pytest.fixture(scope="module")
+def rule_views(rich_mapper):
+    return [rich_mapper.with_fusion(FusionConfig(b, d, reliability=(0.7, 0.9)))
+            for b, d in (("logodds", "discounted"), ("weighted_logodds", "dempster"))]
+
+
+@settings(max_examples=25, deadline=None)
+@given(r0=bound(120), r1=bound(120), c0=bound(120), c1=bound(120))
+def test_windows_equal_the_whole_map_sliced_under_every_rule(rule_views, r0, r1, c0, c1):
+    w = (slice(r0, r1), slice(c0, c1))
+    for m in rule_views:
+        full = m.maps()
+        for k in ("bayes_fused", "ds_fused", "ds_m_o", "ds_conflict"):
+            np.testing.assert_array_equal(m.maps(window=w)[k], full[k][w], err_msg=k)
+            np.testing.assert_array_equal(m.layer(k, w), full[k][w], err_msg=k)
+        np.testing.assert_array_equal(m.fused_window("bayes", *w), full["bayes_fused"][w])
+        np.testing.assert_array_equal(m.fused_window("ds", *w), full["ds_fused"][w])
+        for name in PLANNING_MAPS:
+            np.testing.assert_array_equal(m.planning_map(name, w), planning_map(name, full)[w])
+
+
+def test_logodds_window_reads_only_its_cells():
+    m = Mapper(SPEC, sonar_model=MODEL, fusion=FusionConfig("logodds", "discounted",
+                                                            reliability=(0.6, 0.6)))
+    for s in sweep()[:4]:
+        m.add_scan(s)
+    w = (slice(50, 70), slice(0, 30))
+    want = {k: m.maps()[k][w] for k in ("bayes_fused", "ds_fused")}
+    keep = np.zeros(SPEC.shape, bool)
+    keep[w] = True
+    for g in (m.bayes_sonar, m.bayes_sift):
+        g.log_odds[~keep] = np.nan
+    for g in (m.ds_sonar, m.ds_sift):
+        g.masses[~keep] = (2.0, 0.0, 0.0)
+    np.testing.assert_array_equal(m.fused_window("bayes", *w), want["bayes_fused"])
+    np.testing.assert_array_equal(m.fused_window("ds", *w), want["ds_fused"])
+    with pytest.raises(ValueError, match="finite log-odds"):
+        m.bayes_fused()
+    with pytest.raises(ValueError, match="not a mass"):
+        m.ds_fused()

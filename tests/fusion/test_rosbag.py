@@ -8,6 +8,7 @@ rectangular room.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from sonarsift import fusion
+from sonarsift.fusion.rosbag import BAG_SONAR_GEOMETRY_KEY
 
 ROOM = (0.0, 0.0, 6.0, 4.0)  # xmin, ymin, xmax, ymax
 APERTURE, RMIN, RMAX = math.radians(25.0), 0.1, 5.0
@@ -293,11 +295,41 @@ def test_trajectory_and_settings(room_rec):
     np.testing.assert_allclose(p[:, 2], ODOM_Y, atol=1e-12)
     np.testing.assert_allclose(wrap(p[:, 3] - ODOM_YAW), 0.0, atol=1e-12)
     s = room_rec.settings
-    assert s["mapper"]["sonar_model"]["aperture"] == pytest.approx(APERTURE, abs=1e-7)
+    # The Range messages' geometry lives on the scans (checked above), not in the settings.
+    assert "mapper" not in s
     assert s["bag"]["pose_source"] == "/odom"
     assert s["bag"]["base_frame"] == "base_link"
     assert s["bag"]["world_frame"] == "odom"
     assert len(s["bag"]["sonar_topics"]) == 16
+
+
+EXACT = {"aperture": APERTURE, "min_range": RMIN, "max_range": RMAX}
+
+
+@pytest.mark.parametrize(("settings", "exact"), [
+    ({BAG_SONAR_GEOMETRY_KEY: EXACT}, True),  # what write_bag adds
+    ({"mapper": {"sonar_model": {**EXACT, "no_echo": "skip"}}}, True),  # older recordings
+    ({BAG_SONAR_GEOMETRY_KEY: {**EXACT, "aperture": APERTURE + 1e-3}}, False),
+    ({BAG_SONAR_GEOMETRY_KEY: {"aperture": "wide"}}, False),
+    ({}, False),
+])
+def test_a_written_full_precision_sonar_geometry_replaces_the_float32_one(tmp_path, settings,
+                                                                          exact):
+    """Range holds float32; the writer's exact values win where they round to the messages'."""
+    assert float(np.float32(APERTURE)) != APERTURE  # else there is nothing to tell apart
+    assert float(np.float32(RMIN)) != RMIN
+    m = Msgs(False)
+    events = room_events(m, plan=PLAN[:32])
+    if settings:
+        events.append(("/sonarsift/settings", "string", 0, m.string(json.dumps(settings))))
+    rec = fusion.read_bag(write(tmp_path / "b", events))
+    want = tuple(EXACT.values()) if exact else tuple(float(np.float32(v)) for v in EXACT.values())
+    assert len(rec.scans) == 2
+    for scan in rec.scans:
+        assert (scan.aperture, scan.min_range, scan.max_range) == want
+    assert BAG_SONAR_GEOMETRY_KEY not in rec.settings
+    if "mapper" in settings:
+        assert rec.settings["mapper"] == settings["mapper"]
 
 
 def wall_distance(x, y):
@@ -310,8 +342,7 @@ def wall_distance(x, y):
 
 
 def test_room_bag_maps_to_walls_where_the_room_walls_are(room_rec):
-    model = fusion.SonarModel(**room_rec.settings["mapper"]["sonar_model"])
-    mapper = fusion.replay(room_rec, SPEC, sonar_model=model)
+    mapper = fusion.replay(room_rec, SPEC)
     p = mapper.maps()["bayes_sonar"]
     observed = mapper.observed("sonar")
     X, Y = SPEC.cell_centres()
@@ -785,9 +816,12 @@ def test_write_bag_reads_back(tmp_path, storage):
     back = fusion.read_bag(bag)
     assert back.settings["note"] == "synthetic"
     assert back.settings["bag"]["pose_source"] == "/odom"
+    assert set(back.settings) == {*rec.settings, "bag"}
     assert len(back.scans) == len(rec.scans)
     for a, b in zip(back.scans, rec.scans, strict=True):
         np.testing.assert_array_equal(a.ranges, b.ranges)  # already float32 values
+        # The geometry exactly, though Range holds it in float32.
+        assert (a.aperture, a.min_range, a.max_range) == (b.aperture, b.min_range, b.max_range)
         np.testing.assert_array_equal(a.no_echo, b.no_echo)
         np.testing.assert_allclose(a.poses, b.poses, atol=1e-12)
         assert a.time == pytest.approx(b.time, abs=1e-9)

@@ -19,7 +19,9 @@ from sonarsift.fusion.sonar import sonar_evidence_dense
 
 RES = 0.05
 SPEC = GridSpec(origin=(-4.0, -4.0), resolution=RES, shape=(160, 160))
-MODEL = SonarModel()  # Ψ 25°, ε 0.1, μ 0.1, R_max 5, m_max 0.98, r_ref 1
+MODEL = SonarModel()  # ε 0.1, m_max 0.98, r_ref 1, no echo skipped
+#: The sonar's geometry (SonarScan's field names): Ψ 25°, μ 0.1 m, R_max 5 m.
+SONAR = dict(aperture=math.radians(25.0), min_range=0.1, max_range=5.0)
 # A pose on a cell centre facing +x: the cells of its row lie on the beam axis (φ = 0).
 CENTRE = SPEC.cell_to_world(80, 80)
 POSE = (float(CENTRE[0]), float(CENTRE[1]), 0.0)
@@ -35,7 +37,7 @@ def geometry(pose, spec=SPEC):
 
 def test_axis_check_values():
     r = 2.0  # kappa = r_ref / r = 0.5
-    ev = sonar_evidence(MODEL, POSE, r, False, SPEC)
+    ev = sonar_evidence(MODEL, POSE, r, False, SPEC, **SONAR)
     po, pe = ev.dense(SPEC)
     row = 80
     col_at = lambda d: 80 + round(d / RES)  # noqa: E731
@@ -48,25 +50,25 @@ def test_axis_check_values():
     # Off-axis angular weight A_n = 1 - (2 phi / Psi)^2 (hand-computed at a known cell).
     delta, phi = geometry(POSE)
     rr, cc = 80 + 4, col_at(1.0)
-    an = 1 - (phi[rr, cc] / (MODEL.aperture / 2)) ** 2
+    an = 1 - (phi[rr, cc] / (SONAR["aperture"] / 2)) ** 2
     f = 1 - ((delta[rr, cc] - 0.1) / 1.8) ** 2
     assert pe[rr, cc] == pytest.approx(an * f, abs=1e-6)
 
 
 def test_kappa_caps_at_one_below_r_ref_and_m_max():
-    ev = sonar_evidence(MODEL, POSE, 0.5, False, SPEC)
+    ev = sonar_evidence(MODEL, POSE, 0.5, False, SPEC, **SONAR)
     assert ev.phi_o.max() == pytest.approx(0.98)  # kappa = 1, clipped at m_max
 
 
 @pytest.mark.parametrize("r", [0.6, 1.3, 2.45, 4.0])
 def test_untouched_regions_and_band(r):
-    po, pe = sonar_evidence(MODEL, POSE, r, False, SPEC).dense(SPEC)
+    po, pe = sonar_evidence(MODEL, POSE, r, False, SPEC, **SONAR).dense(SPEC)
     delta, phi = geometry(POSE)
     touched = (po > 0) | (pe > 0)
-    half = MODEL.aperture / 2
+    half = SONAR["aperture"] / 2
     assert not touched[np.abs(phi) > half + 1e-9].any()  # outside the aperture
     assert not touched[delta > r + MODEL.epsilon + 1e-9].any()  # behind the echo band
-    assert not touched[delta < MODEL.min_range - 1e-9].any()  # blind zone
+    assert not touched[delta < SONAR["min_range"] - 1e-9].any()  # blind zone
     assert np.all(np.abs(delta[po > 0] - r) <= MODEL.epsilon + 1e-9)  # band at r within eps
     assert np.all(delta[pe > 0] <= r - MODEL.epsilon + 1e-9)
     assert po.max() > 0
@@ -77,68 +79,67 @@ def test_untouched_regions_and_band(r):
 
 def test_invalid_and_degenerate_readings():
     # r < mu: invalid, skipped.
-    ev = sonar_evidence(MODEL, POSE, 0.05, False, SPEC)
+    ev = sonar_evidence(MODEL, POSE, 0.05, False, SPEC, **SONAR)
     assert ev.phi_o.size == 0
     # r - eps <= mu: occupied band only, no free region.
-    ev = sonar_evidence(MODEL, POSE, 0.15, False, SPEC)
+    ev = sonar_evidence(MODEL, POSE, 0.15, False, SPEC, **SONAR)
     assert ev.phi_o.max() > 0
     assert ev.phi_e.max() == 0
     # r - eps == mu exactly (F_s's denominator is 0): the same, and no NaN.
-    assert 0.2 - MODEL.epsilon == MODEL.min_range
-    ev = sonar_evidence(MODEL, POSE, 0.2, False, SPEC)
+    assert 0.2 - MODEL.epsilon == SONAR["min_range"]
+    ev = sonar_evidence(MODEL, POSE, 0.2, False, SPEC, **SONAR)
     assert np.all(np.isfinite(ev.phi_o))
     assert np.all(np.isfinite(ev.phi_e))
     assert ev.phi_o.max() > 0
     assert ev.phi_e.max() == 0
     g = BayesGrid(SPEC)
-    g.update_scan(SonarScan([0.2], [POSE], MODEL.aperture, 0.1, 5.0, no_echo=[False]), MODEL)
+    g.update_scan(SonarScan([0.2], [POSE], no_echo=[False], **SONAR), MODEL)
     assert np.all(np.isfinite(g.log_odds))
     assert g.log_odds.min() == 0  # no free (negative) update anywhere
     assert g.log_odds.max() > 0
     # mu = 0: the transducer's own cell centre (delta = 0) is untouched.
-    m0 = SonarModel(min_range=0.0)
-    po, pe = sonar_evidence(m0, POSE, 1.0, False, SPEC).dense(SPEC)
+    mu0 = dict(SONAR, min_range=0.0)
+    po, pe = sonar_evidence(MODEL, POSE, 1.0, False, SPEC, **mu0).dense(SPEC)
     assert po[80, 80] == 0
     assert pe[80, 80] == 0
     assert pe[80, 81] > 0
     # r == 0 with mu == 0: finite, no NaN.
-    po, pe = sonar_evidence(m0, POSE, 0.0, False, SPEC).dense(SPEC)
+    po, pe = sonar_evidence(MODEL, POSE, 0.0, False, SPEC, **mu0).dense(SPEC)
     assert np.all(np.isfinite(po))
     assert np.all(np.isfinite(pe))
 
 
 def test_no_echo_free_and_skip():
     free = dataclasses.replace(MODEL, no_echo="free")
-    ev = sonar_evidence(free, POSE, float("nan"), True, SPEC)  # range unused on no echo
+    ev = sonar_evidence(free, POSE, float("nan"), True, SPEC, **SONAR)  # range unused on no echo
     po, pe = ev.dense(SPEC)
     delta, _ = geometry(POSE)
     assert po.max() == 0
     assert 0 < pe.max() <= free.no_echo_weight + 1e-7
-    assert pe[delta > free.max_range + 1e-9].max(initial=0) == 0
+    assert pe[delta > SONAR["max_range"] + 1e-9].max(initial=0) == 0
     # Reaches out towards R_max: something touched beyond 3.5 m (grid edge at ~4 m).
     assert (pe[delta > 3.5] > 0).any()
     # r >= R_max without the flag counts as no echo too.
-    po2, pe2 = sonar_evidence(free, POSE, 5.0, False, SPEC).dense(SPEC)
+    po2, pe2 = sonar_evidence(free, POSE, 5.0, False, SPEC, **SONAR).dense(SPEC)
     np.testing.assert_array_equal(pe2, pe)
     assert po2.max() == 0
     # "skip", the default, ignores the reading.
     assert SonarModel().no_echo == "skip"
-    assert sonar_evidence(MODEL, POSE, 5.0, True, SPEC).phi_o.size == 0
+    assert sonar_evidence(MODEL, POSE, 5.0, True, SPEC, **SONAR).phi_o.size == 0
 
 
 def test_epsilon_clamped_to_one_cell():
     fine = SonarModel(epsilon=0.001)
     assert fine.epsilon_for(SPEC) == RES
-    ev = sonar_evidence(fine, POSE, 1.234, False, SPEC)
+    ev = sonar_evidence(fine, POSE, 1.234, False, SPEC, **SONAR)
     assert ev.phi_o.max() > 0  # the band still holds cell centres
 
 
 @pytest.mark.parametrize("bad", [float("nan"), -0.5, float("inf")])
 def test_bad_ranges_rejected(bad):
     with pytest.raises(ValueError, match="range"):
-        sonar_evidence(MODEL, POSE, bad, False, SPEC)
-    scan = SonarScan([1.0, bad], [POSE, POSE], MODEL.aperture, 0.1, 5.0,
-                     no_echo=[False, False])
+        sonar_evidence(MODEL, POSE, bad, False, SPEC, **SONAR)
+    scan = SonarScan([1.0, bad], [POSE, POSE], no_echo=[False, False], **SONAR)
     g = BayesGrid(SPEC)
     d = DSGrid(SPEC)
     with pytest.raises(ValueError, match="sonar range 1"):
@@ -149,18 +150,69 @@ def test_bad_ranges_rejected(bad):
     assert not d.observed.any()
 
 
-@pytest.mark.parametrize("kw", [dict(aperture=0.0), dict(aperture=4.0), dict(epsilon=0.0),
-                                dict(min_range=6.0), dict(m_max=1.0), dict(r_ref=0.0),
-                                dict(no_echo="clear"), dict(no_echo_weight=0.0),
-                                dict(epsilon=float("nan"))])
+@pytest.mark.parametrize("kw", [dict(epsilon=0.0), dict(m_max=1.0), dict(m_max=0.0),
+                                dict(r_ref=0.0), dict(r_ref=float("inf")), dict(no_echo="clear"),
+                                dict(no_echo_weight=0.0), dict(no_echo_weight=1.5),
+                                dict(epsilon=float("nan")), dict(epsilon="0.1")])
 def test_bad_model(kw):
-    with pytest.raises(ValueError, match="SonarModel"):
+    with pytest.raises(ValueError, match=f"SonarModel.{next(iter(kw))}"):
         SonarModel(**kw)
+
+
+@pytest.mark.parametrize("name", ["aperture", "min_range", "max_range"])
+def test_the_model_holds_no_sonar_geometry(name):
+    """Aperture and ranges are the hardware's: the scan carries them, the model refuses them."""
+    with pytest.raises(TypeError, match=name):
+        SonarModel(**{name: SONAR[name]})
+
+
+@pytest.mark.parametrize(("change", "needle"), [
+    (dict(aperture=0.0), "aperture"), (dict(aperture=4.0), "aperture"),
+    (dict(aperture=float("nan")), "aperture"), (dict(min_range=6.0), "min_range < max_range"),
+    (dict(min_range=-0.1), "min_range < max_range"), (dict(max_range=float("inf")), "max_range"),
+    (dict(max_range="5"), "max_range"),
+])
+@pytest.mark.parametrize("fn", [sonar_evidence, sonar_evidence_dense])
+def test_bad_geometry(fn, change, needle):
+    with pytest.raises(ValueError, match=needle):
+        fn(MODEL, POSE, 1.0, False, SPEC, **dict(SONAR, **change))
+    with pytest.raises(ValueError, match=needle):
+        SonarScan([1.0], [POSE], **dict(SONAR, **change))
+
+
+def test_geometry_is_required_for_a_single_reading():
+    with pytest.raises(TypeError, match="aperture"):
+        sonar_evidence(MODEL, POSE, 1.0, False, SPEC)
+
+
+def test_a_scan_maps_with_its_own_geometry():
+    """A narrow short-range sonar's scan touches only its own cone, whatever the model."""
+    narrow = dict(aperture=0.3, min_range=0.4, max_range=2.0)
+    scan = SonarScan([1.5, 9.0], [POSE, POSE], no_echo=[False, True], **narrow)
+    delta, phi = geometry(POSE)
+    for model in (None, MODEL, SonarModel(no_echo="free")):
+        g = BayesGrid(SPEC)
+        g.update_scan(scan, model)
+        touched = g.observed
+        assert touched.any()
+        assert not touched[np.abs(phi) > 0.15 + 1e-9].any()
+        assert not touched[delta < 0.4 - 1e-9].any()
+        assert not touched[delta > 2.0 + 1e-9].any()
+        # The cells the single-reading evidence with that geometry touches.
+        want = np.zeros(SPEC.shape, bool)
+        for r, ne in ((1.5, False), (9.0, True)):
+            ev = sonar_evidence(MODEL if model is None else model, POSE, r, ne, SPEC, **narrow)
+            want |= np.logical_or(*ev.dense(SPEC))
+        np.testing.assert_array_equal(touched, want)
+    # The 25° cone reaches cells the 0.3 rad one does not.
+    wide = BayesGrid(SPEC)
+    wide.update_scan(SonarScan([1.5], [POSE], **SONAR))
+    assert (wide.observed & (np.abs(phi) > 0.15 + 1e-9)).any()
 
 
 def test_bad_pose():
     with pytest.raises(ValueError, match="pose"):
-        sonar_evidence(MODEL, (0.0, np.nan, 0.0), 1.0, False, SPEC)
+        sonar_evidence(MODEL, (0.0, np.nan, 0.0), 1.0, False, SPEC, **SONAR)
 
 
 def test_pose_off_grid_is_clipped_not_wrapped():
@@ -169,17 +221,17 @@ def test_pose_off_grid_is_clipped_not_wrapped():
     big = GridSpec(origin=(-4.0, -4.0), resolution=RES, shape=(160, 160))
     sub = GridSpec(origin=(-2.0, -3.0), resolution=RES, shape=(60, 100))  # rows 20:80, cols 40:140
     pose = (-2.6, -1.1, 0.2)  # left of `sub`, looking into it
-    po_b, pe_b = sonar_evidence(MODEL, pose, 3.0, False, big).dense(big)
-    ev = sonar_evidence(MODEL, pose, 3.0, False, sub)
+    po_b, pe_b = sonar_evidence(MODEL, pose, 3.0, False, big, **SONAR).dense(big)
+    ev = sonar_evidence(MODEL, pose, 3.0, False, sub, **SONAR)
     po_s, pe_s = ev.dense(sub)
     np.testing.assert_array_equal(po_s, po_b[20:80, 40:140])
     np.testing.assert_array_equal(pe_s, pe_b[20:80, 40:140])
     assert po_s.max() > 0
     # Facing away from the grid: nothing at all.
-    ev = sonar_evidence(MODEL, (-2.6, -1.1, math.pi), 3.0, False, sub)
+    ev = sonar_evidence(MODEL, (-2.6, -1.1, math.pi), 3.0, False, sub, **SONAR)
     assert ev.touched.sum() == 0
     # Far away: empty window, no overflow.
-    assert sonar_evidence(MODEL, (1e12, -1e12, 1.0), 3.0, False, sub).phi_o.size == 0
+    assert sonar_evidence(MODEL, (1e12, -1e12, 1.0), 3.0, False, sub, **SONAR).phi_o.size == 0
 
 
 def test_scan_off_grid_poses_are_clipped_not_wrapped():
@@ -189,8 +241,8 @@ def test_scan_off_grid_poses_are_clipped_not_wrapped():
     # Left of, below, right of `sub`, and far away; all facing into or past it.
     poses = [(-2.6, -1.1, 0.2), (0.5, -3.4, 1.4), (3.3, -2.0, 2.9), (1e9, 1e9, 0.0),
              (-2.6, -1.1, math.pi)]
-    scan = SonarScan([3.0, 2.0, 1.8, 1.0, 2.0], poses, MODEL.aperture, 0.1, 5.0,
-                     no_echo=[False, False, True, False, False])
+    scan = SonarScan([3.0, 2.0, 1.8, 1.0, 2.0], poses,
+                     no_echo=[False, False, True, False, False], **SONAR)
     grids = {}
     for name, spec in (("big", big), ("sub", sub)):
         b, d = BayesGrid(spec), DSGrid(spec)
@@ -258,12 +310,15 @@ def test_read_only_install_and_lazy_compile(tmp_path):
     x=st.floats(-5.0, 5.0), y=st.floats(-5.0, 5.0), th=st.floats(-7.0, 7.0),
     r=st.floats(0.0, 6.0), no_echo=st.booleans(),
     aperture=st.sampled_from([0.2, math.radians(25), 1.2]),
+    min_range=st.sampled_from([0.0, 0.1, 0.4]), no_echo_rule=st.sampled_from(["skip", "free"]),
 )
-def test_window_kernel_matches_dense_numpy(x, y, th, r, no_echo, aperture):
-    model = SonarModel(aperture=aperture, max_range=3.0)
-    ev = sonar_evidence(model, (x, y, th), r, no_echo, SPEC)
+def test_window_kernel_matches_dense_numpy(x, y, th, r, no_echo, aperture, min_range,
+                                           no_echo_rule):
+    model = SonarModel(no_echo=no_echo_rule)
+    sonar = dict(aperture=aperture, min_range=min_range, max_range=3.0)
+    ev = sonar_evidence(model, (x, y, th), r, no_echo, SPEC, **sonar)
     po, pe = ev.dense(SPEC)
-    ro, re = sonar_evidence_dense(model, (x, y, th), r, no_echo, SPEC)
+    ro, re = sonar_evidence_dense(model, (x, y, th), r, no_echo, SPEC, **sonar)
     np.testing.assert_allclose(po, ro, atol=2e-6)
     np.testing.assert_allclose(pe, re, atol=2e-6)
     assert np.all(po + pe <= 1.0)
@@ -277,13 +332,14 @@ def test_scan_path_equals_cell_path():
     poses = np.column_stack([rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6), rng.uniform(-3, 3, 6)])
     ranges = rng.uniform(0.05, 3.0, 6)
     no_echo = np.array([False, False, True, False, False, False])
-    scan = SonarScan(ranges, poses, MODEL.aperture, 0.1, 5.0, no_echo=no_echo)
+    scan = SonarScan(ranges, poses, no_echo=no_echo, **SONAR)
     b1, d1 = BayesGrid(SPEC), DSGrid(SPEC)
     b1.update_scan(scan, MODEL)
     d1.update_scan(scan, MODEL)
     b2, d2 = BayesGrid(SPEC), DSGrid(SPEC)
     for i in range(6):
-        ev = sonar_evidence(MODEL, poses[i], ranges[i], no_echo[i], SPEC).to_cells(SPEC)
+        ev = sonar_evidence(MODEL, poses[i], ranges[i], no_echo[i], SPEC, **SONAR)
+        ev = ev.to_cells(SPEC)
         b2.update_cells(ev)
         d2.update_cells(ev)
     np.testing.assert_array_equal(b1.log_odds, b2.log_odds)

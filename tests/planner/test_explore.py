@@ -119,3 +119,26 @@ def test_nothing_left_to_explore_ends_at_once():
 def test_config_is_checked(bad):
     with pytest.raises(ValueError, match="ExploreConfig"):
         ExploreConfig(**bad)
+
+
+@pytest.mark.parametrize("bad", [dict(reach_distance=-0.1), dict(reach_distance="0.3"),
+                                 dict(min_frontier=math.nan), dict(tight_radius=-0.1),
+                                 dict(blacklist_resets=-1), dict(replan_every=True)])
+def test_each_bad_field_is_named(bad):
+    with pytest.raises(ValueError, match=f"ExploreConfig.{next(iter(bad))}"):
+        ExploreConfig(robot_radius=0.2, **bad)
+
+
+def test_config_keywords_and_positions():
+    cfg = ExploreConfig(0.3, 0.2, 0.7, 0.4, 0.5, replan_every=4, patience=9, progress=0.1,
+                        stuck_steps=2, blacklist_radius=0.8, blacklist_resets=np.int64(1),
+                        reach_distance=0.25)
+    assert (cfg.robot_radius, cfg.tight_radius, cfg.obstacle_threshold, cfg.free_threshold,
+            cfg.min_frontier) == (0.3, 0.2, 0.7, 0.4, 0.5)
+    assert (cfg.replan_every, cfg.patience, cfg.progress, cfg.stuck_steps, cfg.blacklist_radius,
+            cfg.blacklist_resets, cfg.reach_distance) == (4, 9, 0.1, 2, 0.8, 1, 0.25)
+    assert type(cfg.blacklist_resets) is int
+    # Past min_frontier the fields are keyword-only: a sixth positional value is refused
+    # rather than landing in another field.
+    with pytest.raises(TypeError):
+        ExploreConfig(0.3, 0.2, 0.7, 0.4, 0.5, 10)

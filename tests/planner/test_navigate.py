@@ -18,6 +18,7 @@ from planner_helpers import ideal_sense, unicycle
 
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import (
+    ExploreConfig,
     FieldConfig,
     GoalNavigator,
     NavigatorConfig,
@@ -113,6 +114,42 @@ def test_goal_moves_reset_the_plan():
 def test_config_is_checked(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         NavigatorConfig(**bad)
+
+
+@pytest.mark.parametrize("bad", [dict(replan_every=0), dict(patience=1.0), dict(stuck_steps=True),
+                                 dict(blacklist_resets=-1), dict(blacklist_resets=True),
+                                 dict(progress=-0.1), dict(blacklist_radius=math.inf)])
+@pytest.mark.parametrize("make", [lambda **kw: NavigatorConfig(**kw),
+                                  lambda **kw: ExploreConfig(robot_radius=0.2, **kw)])
+def test_the_shared_target_rules_are_checked_alike(make, bad):
+    """Both drivers' configs refuse a bad shared field, naming their class and the field."""
+    with pytest.raises(ValueError, match=rf"Config\.{next(iter(bad))} must be"):
+        make(**bad)
+
+
+def test_the_shared_target_rules_keep_each_configs_defaults():
+    nav, ex = NavigatorConfig(), ExploreConfig(robot_radius=0.2)
+    shared = ("replan_every", "patience", "progress", "stuck_steps", "blacklist_radius")
+    assert [getattr(nav, k) for k in shared] == [10, 60, 0.2, 8, 0.5]
+    assert [getattr(ex, k) for k in shared] == [10, 60, 0.2, 8, 0.5]
+    assert (nav.blacklist_resets, ex.blacklist_resets) == (3, 10)
+    cfg = NavigatorConfig(PlannerConfig(), 0.5, replan_every=3, lookahead=1.0, near=0.4,
+                          blacklist_resets=0)
+    assert (cfg.tight_factor, cfg.replan_every, cfg.lookahead, cfg.near,
+            cfg.blacklist_resets) == (0.5, 3, 1.0, 0.4, 0)
+    with pytest.raises(TypeError):  # past tight_factor the fields are keyword-only
+        NavigatorConfig(PlannerConfig(), 0.5, 10)
+
+
+@pytest.mark.parametrize(("progress", "given_up"), [(0.05, 0), (0.3, 1)])
+def test_progress_sets_what_counts_as_getting_nearer_a_frontier(progress, given_up):
+    """Closing 0.1 m a step is progress against 0.05 m, and none against 0.3 m."""
+    nav = GoalNavigator(GridSpec((0.0, 0.0), RES, (10, 10)),
+                        NavigatorConfig(patience=2, progress=progress))
+    nav._frontier = (5.0, 0.0)
+    for k in range(6):
+        nav._track_frontier((0.1 * k, 0.0, 0.0))
+    assert nav.stats["given_up"] == given_up
 
 
 def test_an_unreachable_frontier_is_looked_at_from_the_nearest_reachable_cell():

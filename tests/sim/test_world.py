@@ -281,11 +281,16 @@ def _sonar_by_single_rays(world) -> np.ndarray:
     mujoco.mj_kinematics(m, d)
     out = np.full(16, cfg.sonar_max_range)
     gid = np.zeros(1, np.int32)
+    # The rays ignore the chassis body and the geom groups only the robot's parts use.
+    base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pioneer/base")
+    robot = m.body_rootid[m.geom_bodyid] == base
+    only_robot = set(m.geom_group[robot].tolist()) - set(m.geom_group[~robot].tolist())
+    groups = np.array([0 if g in only_robot else 1 for g in range(6)], np.uint8)
     for i, name in enumerate(sim.world.SONAR_NAMES):
         site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "pioneer/" + name)
         p, rot = d.site_xpos[site], d.site_xmat[site].reshape(3, 3)
-        for local in world._ray_local:
-            r = mujoco.mj_ray(m, d, p, rot @ local, world._ray_groups, 1, world._base, gid)
+        for local in world.ray_directions:
+            r = mujoco.mj_ray(m, d, p, rot @ local, groups, 1, base, gid)
             if gid[0] >= 0 and m.geom(gid[0]).name != "floor" and r < out[i]:
                 out[i] = r
     return out

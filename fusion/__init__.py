@@ -32,6 +32,7 @@ from .recording import Recording, load_recording, replay, save_recording
 from .rosbag import is_bag, read_bag, write_bag
 from .sonar import BeamEvidence, SonarModel, sonar_evidence, sonar_evidence_dense
 from .stereo import StereoConfig, detect_landmarks, landmark_evidence, landmarks_from_frame
+from .stereo_calibration import SiftBins, SiftCalibration, SiftModel, default_sift_calibration
 from .types import CellEvidence, GridSpec, Landmarks, SonarScan, StereoFrame
 from .visibility import camera_visible, lidar_reference, sonar_visible
 
@@ -51,6 +52,9 @@ __all__ = [
     "RayHits",
     "Recording",
     "SavedMaps",
+    "SiftBins",
+    "SiftCalibration",
+    "SiftModel",
     "SonarBins",
     "SonarCalibration",
     "SonarModel",
@@ -61,6 +65,7 @@ __all__ = [
     "belief",
     "camera_visible",
     "cast_rays",
+    "default_sift_calibration",
     "default_sonar_calibration",
     "detect_landmarks",
     "discount",

@@ -169,6 +169,59 @@ def accumulate_sonar(scans: Iterable[SonarScan], truth, spec: GridSpec, bins: So
     return counts, occupied
 
 
+def matched_evidence(p: np.ndarray, p0: float, alpha: float, m_max: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """``(Φ_o, Φ_e)`` of frequencies ``p`` against the base rate ``p0`` (module docstring).
+
+    ``P' = σ(logit p − logit p₀)``, ``Φ_o = α·max(0, 2P' − 1)``,
+    ``Φ_e = α·max(0, 1 − 2P')``, each clipped to ``[0, m_max]``: the pair
+    every measured inverse model (sonar, SIFT) hands to both grids.
+    """
+    if not 0.0 < m_max < 1.0:
+        raise ValueError(f"m_max must be in (0, 1), got {m_max!r}")
+    p0 = min(max(p0, 1e-9), 1.0 - 1e-9)
+    p = np.clip(p, 1e-9, 1.0 - 1e-9)
+    lo = np.log(p / (1.0 - p)) - math.log(p0 / (1.0 - p0))
+    pp = 1.0 / (1.0 + np.exp(-lo))
+    return (np.clip(alpha * (2.0 * pp - 1.0), 0.0, m_max),
+            np.clip(alpha * (1.0 - 2.0 * pp), 0.0, m_max))
+
+
+def write_table(path: str | os.PathLike, table: dict) -> Path:
+    """Write a calibration table's dict as compact JSON, atomically; return the path."""
+    path = Path(path)
+    atomic_write(path, json.dumps(table, separators=(",", ":")).encode())
+    return path
+
+
+def read_table(path: str | os.PathLike, what: str) -> Any:
+    """Read the JSON of a calibration table; ``ValueError`` naming ``what`` and the file."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{what} file {os.fspath(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise ValueError(f"cannot read {what} {os.fspath(path)!r}: {exc}") from None
+
+
+def model_table(value: Any, cls: type, owner: str, inverse: str):
+    """Check the ``calibration`` argument of an inverse model (``SonarModel``, ``SiftModel``).
+
+    A dict is read with ``cls.from_dict``; anything but ``cls`` is refused, and
+    so is a table given to a model whose ``inverse`` is not "calibrated".
+    """
+    if isinstance(value, dict):
+        value = cls.from_dict(value, f"{owner}.calibration")
+    if not isinstance(value, cls):
+        raise ValueError(f"{owner}.calibration must be a {cls.__name__}, got "
+                         f"{type(value).__name__}")
+    if inverse != "calibrated":
+        raise ValueError(f"{owner}.calibration is given but inverse is {inverse!r}; "
+                         "use inverse='calibrated'")
+    return value
+
+
 @dataclass(frozen=True, eq=False)
 class SonarCalibration:
     """A measured sonar inverse model: sample counts per bin and the occupied share.
@@ -256,15 +309,7 @@ class SonarCalibration:
         ``Φ_e = α·max(0, 1 − 2P')`` with α = :attr:`discount`, each clipped
         to ``[0, m_max]``.
         """
-        if not 0.0 < m_max < 1.0:
-            raise ValueError(f"m_max must be in (0, 1), got {m_max!r}")
-        p0 = min(max(self.prior, 1e-9), 1.0 - 1e-9)
-        p = np.clip(self.p_occupied(), 1e-9, 1.0 - 1e-9)
-        lo = np.log(p / (1.0 - p)) - math.log(p0 / (1.0 - p0))
-        pp = 1.0 / (1.0 + np.exp(-lo))
-        phi_o = np.clip(self.discount * (2.0 * pp - 1.0), 0.0, m_max)
-        phi_e = np.clip(self.discount * (1.0 - 2.0 * pp), 0.0, m_max)
-        return phi_o, phi_e
+        return matched_evidence(self.p_occupied(), self.prior, self.discount, m_max)
 
     # ------------------------------------------------------------------ files
 
@@ -286,10 +331,7 @@ class SonarCalibration:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the table as JSON (atomically); return the path."""
-        path = Path(path)
-        data = json.dumps(self.to_dict(), separators=(",", ":")).encode()
-        atomic_write(path, data)
-        return path
+        return write_table(path, self.to_dict())
 
     @classmethod
     def from_dict(cls, d: Any, where: str = "calibration") -> SonarCalibration:
@@ -314,14 +356,7 @@ class SonarCalibration:
     @classmethod
     def load(cls, path: str | os.PathLike) -> SonarCalibration:
         """Read a table written by :meth:`save`."""
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ValueError(f"calibration file {os.fspath(path)!r} does not exist") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"cannot read calibration {os.fspath(path)!r}: {exc}") from None
-        return cls.from_dict(d, os.fspath(path))
+        return cls.from_dict(read_table(path, "calibration"), os.fspath(path))
 
 
 def fit_sonar_calibration(surveys: Iterable[tuple[Iterable[SonarScan], np.ndarray, GridSpec]],

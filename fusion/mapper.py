@@ -27,6 +27,7 @@ from .combine import (
 )
 from .ds import DSGrid
 from .sonar import SonarModel, apply_scan
+from .stereo_calibration import SiftModel
 from .types import GridSpec, Landmarks, SonarScan, StereoFrame
 
 if TYPE_CHECKING:  # fusion.stereo is written separately and imported lazily
@@ -219,6 +220,10 @@ class Mapper:
         Sonar inverse model; default ``SonarModel()``.
     stereo_config : StereoConfig, optional
         Passed to ``fusion.stereo`` (``None``: its defaults).
+    sift_model : SiftModel, optional
+        SIFT landmark inverse model (:class:`~fusion.stereo_calibration.SiftModel`:
+        the paper's assumed weights or the measured table); default
+        ``SiftModel()``, the paper's.
     t_o : float, optional
         Threshold of eq. (4) for the "t_o" Bayes rule, ½ < T_o ≤ 1; the same
         as ``fusion=FusionConfig(t_o=...)`` (giving both with different
@@ -247,6 +252,7 @@ class Mapper:
         *,
         sonar_model: SonarModel | None = None,
         stereo_config: StereoConfig | None = None,
+        sift_model: SiftModel | None = None,
         t_o: float | None = None,
         fusion: FusionConfig | None = None,
         footprint_error: float = FOOTPRINT_ERROR,
@@ -258,6 +264,9 @@ class Mapper:
         self.spec = spec
         self.sonar_model = sonar_model if sonar_model is not None else SonarModel()
         self.stereo_config = stereo_config
+        if sift_model is not None and not isinstance(sift_model, SiftModel):
+            raise ValueError(f"sift_model must be a SiftModel, got {type(sift_model).__name__}")
+        self.sift_model = sift_model if sift_model is not None else SiftModel()
         if fusion is None:
             fusion = FusionConfig() if t_o is None else FusionConfig(t_o=check_t_o(t_o))
         elif not isinstance(fusion, FusionConfig):
@@ -314,12 +323,15 @@ class Mapper:
                           ds=self.ds_sonar)
 
     def add_landmarks(self, lm: Landmarks) -> None:
-        """Apply landmarks to ``bayes_sift`` and ``ds_sift`` via ``fusion.landmark_evidence``."""
+        """Apply landmarks to ``bayes_sift`` and ``ds_sift`` via ``fusion.landmark_evidence``.
+
+        The evidence is computed once, with ``stereo_config`` and ``sift_model``.
+        """
         from .stereo import landmark_evidence
 
         if not isinstance(lm, Landmarks):
             raise ValueError(f"expected Landmarks, got {type(lm).__name__}")
-        ev = landmark_evidence(lm, self.spec, self.stereo_config)
+        ev = landmark_evidence(lm, self.spec, self.stereo_config, model=self.sift_model)
         self.bayes_sift.update_cells(ev)
         self.ds_sift.update_cells(ev)
 

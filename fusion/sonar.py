@@ -119,18 +119,10 @@ class SonarModel:
             raise ValueError(f"SonarModel.inverse must be one of {', '.join(INVERSE_MODELS)}, "
                              f"got {self.inverse!r}")
         if self.calibration is not None:
-            from .calibration import SonarCalibration
+            from .calibration import SonarCalibration, model_table
 
-            cal = self.calibration
-            if isinstance(cal, dict):
-                cal = SonarCalibration.from_dict(cal, "SonarModel.calibration")
-            if not isinstance(cal, SonarCalibration):
-                raise ValueError("SonarModel.calibration must be a SonarCalibration, got "
-                                 f"{type(cal).__name__}")
-            if self.inverse != "calibrated":
-                raise ValueError("SonarModel.calibration is given but inverse is "
-                                 f"{self.inverse!r}; use inverse='calibrated'")
-            object.__setattr__(self, "calibration", cal)
+            object.__setattr__(self, "calibration", model_table(
+                self.calibration, SonarCalibration, "SonarModel", self.inverse))
         for name in ("epsilon", "m_max", "r_ref", "no_echo_weight"):
             value = getattr(self, name)
             if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(

@@ -525,17 +525,23 @@ def _patch_check(gl: np.ndarray, gr: np.ndarray, ul: np.ndarray, vl: np.ndarray,
             keep[todo] = False  # flat at every size: nothing confirms the match
             break
         h = 2 * h + 1
+    done: dict[tuple[int, int], int] = {}
     for k in np.flatnonzero(half >= 0):
         u, v, h = int(ui[k]), int(vi[k]), int(half[k])
         c_lo, c_hi = max(u - d_hi, h), min(u - d_lo, W - 1 - h)  # right patch centres
         if c_hi < c_lo:
             continue
+        judged[k] = True
+        # SIFT often describes one location at two orientations: one curve serves both.
+        if (u, v) in done:
+            curves[k] = curves[done[(u, v)]]
+            continue
+        done[(u, v)] = k
         tpl = fl[v - h:v + h + 1, u - h:u + h + 1]
         strip = fr[v - h - rows_tol:v + h + rows_tol + 1, c_lo - h:c_hi + h + 1]
         ncc = cv2.matchTemplate(strip, tpl, cv2.TM_CCOEFF_NORMED).max(axis=0)
         # Column c holds disparity u - c: reversed, the curve runs in increasing d.
         curves[k, u - c_hi - d_lo:u - c_lo - d_lo + 1] = ncc[::-1]
-        judged[k] = True
     if not judged.any():
         return keep
     c = curves[judged]
@@ -783,10 +789,25 @@ def _footprints(
 
     Returns flat cell indices (may repeat across landmarks) and values.
     """
+    index, _, m2 = _footprint_pairs(p, cov, spec, cfg.footprint_sigmas)
+    return index, cfg.w_occupied * np.exp(-0.5 * m2)
+
+
+def _footprint_pairs(
+    p: np.ndarray, cov: np.ndarray, spec: GridSpec, k: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (cell, landmark) pair of the footprints truncated at Mahalanobis distance ``k``.
+
+    Returns flat cell indices, the landmark of each pair (each landmark's
+    cells once) and the squared Mahalanobis distance ``m²`` of the cell's
+    point nearest to the landmark, ``m² <= k²``. Shared by the paper's
+    footprint (:func:`_footprints`) and the measured model's binning
+    (:func:`fusion.stereo_calibration.landmark_bins`), so both see the same
+    cells and distances.
+    """
     res = spec.resolution
     ox, oy = spec.origin
     rows, cols = spec.shape
-    k = cfg.footprint_sigmas
     sxx = cov[:, 0, 0] + _COV_JITTER
     syy = cov[:, 1, 1] + _COV_JITTER
     sxy = cov[:, 0, 1]
@@ -802,7 +823,7 @@ def _footprints(
     r1 = np.minimum(np.floor((py + hy - oy) / res), rows - 1).astype(np.int64)
     lm, rpos = _expand(r1 - r0 + 1)
     if lm.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.float64)
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.float64)
     r = r0[lm] + rpos
     # Within the row's y-interval [ylo, yhi], the ellipse's x-range is inside
     # [min x_c - max hw, max x_c + max hw]: x_c(y) (the centre line) is linear
@@ -822,7 +843,7 @@ def _footprints(
     c1 = np.minimum(np.floor((xmax - ox) / res), cols - 1).astype(np.int64)
     seg, cpos = _expand(c1 - c0 + 1)
     if seg.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.float64)
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.float64)
     cc = c0[seg] + cpos
     rr = r[seg]
     li = lm[seg]
@@ -835,8 +856,7 @@ def _footprints(
     dy = py[li] - np.clip(py[li], yl, yl + res)
     m2 = a[li] * dx * dx + 2.0 * bb[li] * dx * dy + c[li] * dy * dy
     inside = m2 <= k * k
-    val = cfg.w_occupied * np.exp(-0.5 * m2[inside])
-    return rr[inside] * cols + cc[inside], val
+    return rr[inside] * cols + cc[inside], li[inside], m2[inside]
 
 
 def _free_rays(
@@ -872,9 +892,15 @@ def _free_rays(
 
 
 def landmark_evidence(
-    lm: Landmarks, spec: GridSpec, config: StereoConfig | None = None
+    lm: Landmarks, spec: GridSpec, config: StereoConfig | None = None, *, model=None
 ) -> CellEvidence:
     """Occupied and free grid evidence of one frame's landmarks (docs/model.md, SIFT section).
+
+    With ``model=SiftModel(inverse="calibrated")`` the evidence is the
+    measured table's instead
+    (:func:`fusion.stereo_calibration.calibrated_landmark_evidence`: the
+    same cells, each with its bin's matched pair). Otherwise (``model`` None
+    or ``inverse="paper"``) it is the paper model below.
 
     Each landmark gives occupied evidence ``Φ_o = w_occupied · exp(-½ m²)``
     over its 2-D footprint, ``m`` the Mahalanobis distance under the (x, y)
@@ -891,7 +917,12 @@ def landmark_evidence(
     spec : GridSpec
         The grid the evidence is for.
     config : StereoConfig, optional
-        Weights, cap and truncation; defaults to ``StereoConfig()``.
+        Weights, cap and truncation; defaults to ``StereoConfig()``. The
+        measured model takes only the cap ``m_max`` from it.
+    model : SiftModel, optional
+        The inverse model (:class:`fusion.stereo_calibration.SiftModel`);
+        None is the paper model, bit for bit the same as
+        ``SiftModel(inverse="paper")``.
 
     Returns
     -------
@@ -914,6 +945,14 @@ def landmark_evidence(
     lengths, not to the grid.
     """
     cfg = _DEFAULT if config is None else config
+    if model is not None:
+        # Imported here: the measured model's module imports this one.
+        from .stereo_calibration import SiftModel, calibrated_landmark_evidence
+
+        if not isinstance(model, SiftModel):
+            raise ValueError(f"model must be a SiftModel, got {type(model).__name__}")
+        if model.inverse == "calibrated":
+            return calibrated_landmark_evidence(lm, spec, model, cfg.m_max)
     if len(lm) == 0:
         return CellEvidence.empty()
     p = lm.points

@@ -45,6 +45,7 @@ from gymnasium import spaces
 
 from .. import fusion
 from ..fusion import GridSpec, Landmarks, SonarModel, SonarScan
+from ..fusion.sonar import INVERSE_MODELS
 from ..planner import freespace
 from . import _gl, mapview
 from .robot import robot_geometry
@@ -312,6 +313,9 @@ class OfficeNavEnv(gym.Env):
     | ``min_goal_distance`` | 2.0        | drawn goals at least this far where possible, m  |
     | ``t_o``               | None       | T_o of the Bayes fusion rule (eq. 4); None: the  |
     |                       |            | ``fusion.Mapper`` default                        |
+    | ``sonar_model``       | paper      | sonar inverse model: ``"paper"`` (eqs. (1)–(3))  |
+    |                       |            | or ``"calibrated"`` (the measured table; it was  |
+    |                       |            | measured on 5 cm cells, the env maps on 10 cm)   |
     | ``progress_weight``   | 1.0        | reward per metre of progress                     |
     | ``goal_reward``       | 10.0       | bonus on reaching the goal                       |
     | ``collision_penalty`` | 10.0       | penalty on a collision                           |
@@ -349,6 +353,7 @@ class OfficeNavEnv(gym.Env):
         robot_radius: float | None = None,
         min_goal_distance: float = 2.0,
         t_o: float | None = None,
+        sonar_model: str = "paper",
         progress_weight: float = 1.0,
         goal_reward: float = 10.0,
         collision_penalty: float = 10.0,
@@ -408,7 +413,10 @@ class OfficeNavEnv(gym.Env):
         self._r_max = float(cfg.sonar_max_range)
         # The world's scans carry the ring's aperture and ranges: the model
         # holds only how readings become evidence.
-        self._sonar_model = SonarModel()
+        if sonar_model not in INVERSE_MODELS:
+            raise ValueError(f"sonar_model must be one of {', '.join(INVERSE_MODELS)}, "
+                             f"got {sonar_model!r}")
+        self._sonar_model = SonarModel(inverse=sonar_model)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         obs_spaces: dict[str, spaces.Space] = {

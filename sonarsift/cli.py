@@ -148,6 +148,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                         "(P(occupied | range, bearing, offset) measured by sonarsift "
                         "calibrate; the table ships with the package) (default: the "
                         "preset's, paper; docs/model.md)")
+    p.add_argument("--sift-model", choices=("paper", "calibrated"), default=None,
+                   help="SIFT landmark inverse model: paper (assumed footprint and free-ray "
+                        "weights) or calibrated (P(occupied | range, Mahalanobis distance, "
+                        "support) and P(occupied | range, distance before the landmark) "
+                        "measured by sonarsift calibrate; the table ships with the package) "
+                        "(default: the preset's, paper; docs/model.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -250,11 +256,15 @@ def build_parser() -> argparse.ArgumentParser:
                           "to create, which must not exist")
     rec.set_defaults(func=_cmd_record)
 
-    cal = sub.add_parser("calibrate", help="measure the sonar inverse model on generated scenes",
+    cal = sub.add_parser("calibrate",
+                         help="measure the sonar and SIFT inverse models on generated scenes",
                          description="Survey generated scenes of each family (layout seeds far "
                                      "from bench's), bin every sonar reading against the ground "
                                      "truth, and write P(occupied | range, bearing, offset) as "
-                                     "a JSON table (fusion.calibration.SonarCalibration).")
+                                     "a JSON table (fusion.calibration.SonarCalibration); bin "
+                                     "every stereo frame's landmarks likewise and write the "
+                                     "SIFT table (fusion.stereo_calibration.SiftCalibration) "
+                                     "to --out-sift.")
     cal.add_argument("--families", type=_families, metavar="F1,F2,...",
                      help="scene families (default: every family)")
     cal.add_argument("--seeds", type=_int, default=3, help="scenes per family (default 3)")
@@ -262,7 +272,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="survey preset (default: fast)")
     cal.add_argument("--workers", type=_int, default=None,
                      help="worker processes (default: the CPU count)")
-    cal.add_argument("--out", required=True, help="the table to write, e.g. sonar.json")
+    cal.add_argument("--out", required=True, help="the sonar table to write, e.g. sonar.json")
+    cal.add_argument("--out-sift", default=None,
+                     help="the SIFT table to write (default: sift_calibration.json in the "
+                          "folder of --out)")
     cal.set_defaults(func=_cmd_calibrate)
 
     m = sub.add_parser("map", help="map a recording (no MuJoCo needed)",
@@ -293,7 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _fusion_kwargs(a) -> dict:
     return {"bayes_fusion": a.bayes_fusion, "ds_fusion": a.ds_fusion,
-            "reliability": a.reliability, "sonar_model": getattr(a, "sonar_model", None)}
+            "reliability": a.reliability, "sonar_model": getattr(a, "sonar_model", None),
+            "sift_model": getattr(a, "sift_model", None)}
 
 
 def _cmd_reproduce(a) -> int:
@@ -422,7 +436,7 @@ def _cmd_record(a) -> int:
         raise ValueError(f"--seed must be >= 0, got {a.seed}")
     res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
                  images=a.images, no_echo=a.no_echo, format=a.format, survey=a.survey,
-                 sonar_model=a.sonar_model)
+                 sonar_model=a.sonar_model, sift_model=a.sift_model)
     print(f"wrote {res['path']} ({res['n_scans']} scans, {res['n_frames']} stereo frames)")
     return 0
 
@@ -433,10 +447,14 @@ def _cmd_calibrate(a) -> int:
     if a.workers is not None and a.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {a.workers}")
     res = calibrate(a.out, families=a.families, seeds=a.seeds, preset=a.preset,
-                    workers=a.workers)
+                    workers=a.workers, out_sift=a.out_sift)
     print(f"wrote {res['path']} ({res['tasks']} surveys, {res['n_scans']} scans, "
           f"{res['samples']:,} samples, occupied share {res['prior']:.3f}, reliability of "
           f"one reading {res['discount']:g})")
+    sift = res["sift"]
+    print(f"wrote {sift['path']} ({sift['n_frames']} stereo frames, {sift['n_landmarks']:,} "
+          f"landmarks, {sift['samples']:,} samples, occupied share {sift['prior']:.3f}, "
+          f"reliability of one frame {sift['discount']:g})")
     return 0
 
 

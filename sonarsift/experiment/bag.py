@@ -154,7 +154,8 @@ class SensorTap:
 
 def record_bag(out: str, *, scene: str = "office", start=None, seed: int = 0,
                preset: str = "fast", progress: bool = True, no_echo: str | None = None,
-               survey: str | None = None, sonar_model: str | None = None) -> dict:
+               survey: str | None = None, sonar_model: str | None = None,
+               sift_model: str | None = None) -> dict:
     """Drive the survey and write it to the ROS 2 bag folder ``out`` (MCAP storage).
 
     The stereo images are always kept: a bag carries images, not landmarks,
@@ -169,7 +170,8 @@ def record_bag(out: str, *, scene: str = "office", start=None, seed: int = 0,
     from .report import check_writable
     from .survey import get_preset, make_survey_world, run_survey
 
-    pre = get_preset(preset, no_echo=no_echo, survey=survey, sonar_model=sonar_model)
+    pre = get_preset(preset, no_echo=no_echo, survey=survey, sonar_model=sonar_model,
+                     sift_model=sift_model)
     out = os.fspath(out)
     if os.path.lexists(out):
         # Checked before the drive too, so a survey is not run for nothing.

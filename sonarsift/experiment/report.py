@@ -166,6 +166,28 @@ def reproduce_report(metrics: dict, figures: dict[str, str], captions: dict[str,
             rows += [(f"{name} ({sensors})", cells.get(sensors), *(v.get(c) for c in cols))
                      for name, v in per.items()]
         lines.append(_table(("map", "cells", *cols), rows))
+    paper = metrics.get("paper_model")
+    if paper:
+        run = metrics.get("run", {})
+        model = "run"
+        lines += ["", "## The paper's inverse models, side by side", "",
+                  "The same survey mapped again with the paper's inverse models (sonar eqs. "
+                  "(1)-(3), corrected; the SIFT evidence as the paper's pipeline) instead of the "
+                  f"run's (sonar `{run.get('sonar_model')}`, SIFT `{run.get('sift_model')}`), "
+                  "same fusion rules; Brier / AUC over each map's observed cells and over the "
+                  "visible cells.", ""]
+        rows = []
+        for k, v in maps.items():
+            pv, pvis = paper["maps"].get(k, {}), paper["maps_visible"].get(k, {})
+            rv = (metrics.get("maps_visible") or {}).get(k, {})
+            rows.append((k, v.get("brier"), pv.get("brier"), rv.get("brier"), pvis.get("brier"),
+                         rv.get("auc"), pvis.get("auc")))
+        lines.append(_table(("variant", f"Brier {model}", "Brier paper",
+                             f"visible Brier {model}", "visible Brier paper",
+                             f"visible AUC {model}", "visible AUC paper"), rows))
+        lines += ["", "The paper's claims with the paper's models:", ""]
+        for text, ok in paper.get("claims", {}).items():
+            lines.append(f"- {text}: **{'yes' if ok else 'no'}**")
     rules = metrics.get("fusion_rules")
     if rules:
         lines += ["", "## The fused maps under every fusion rule", "",

@@ -28,6 +28,59 @@ def _potential(grid, spec, goal, seed: int, robot_radius: float):
     return np.asarray(field.U, dtype=np.float64), np.asarray(field.U_att, dtype=np.float64)
 
 
+def paper_claims(mapper, maps: dict, scores: dict, truth: np.ndarray) -> tuple[dict, dict]:
+    """Check the paper's claim (fused beats sonar-only on Brier) on two sets of cells.
+
+    Returns ``(claims, brier_on_sonar_cells)``.
+    """
+    from .. import fusion
+
+    brier = {k: v["brier"] for k, v in scores.items()}
+    claims = {
+        "Bayes fused beats Bayes sonar-only on Brier": brier["bayes_fused"] < brier["bayes_sonar"],
+        "DS fused beats DS sonar-only on Brier": brier["ds_fused"] < brier["ds_sonar"],
+    }
+    # The per-variant scores use each variant's own observed cells; the claim
+    # is also checked on the cells the sonar observed, the same cells for both.
+    sonar_obs = np.asarray(mapper.observed("sonar"), dtype=bool)
+    common = {}
+    for method in ("bayes", "ds"):
+        for sensors in ("sonar", "fused"):
+            key = f"{method}_{sensors}"
+            common[key] = float(fusion.map_metrics(maps[key], truth, sonar_obs)["brier"])
+    claims["Bayes fused beats Bayes sonar-only on Brier over the sonar's cells"] = (
+        common["bayes_fused"] < common["bayes_sonar"])
+    claims["DS fused beats DS sonar-only on Brier over the sonar's cells"] = (
+        common["ds_fused"] < common["ds_sonar"])
+    return claims, common
+
+
+def paper_model_scores(survey, pre, masks: dict, footprint) -> dict | None:
+    """Map the same survey with the paper's inverse models and score both protocols.
+
+    None when the run already used them. The recording is replayed
+    (``fusion.replay``: bit-identical to live mapping) with the paper's sonar
+    and SIFT models and the run's fusion rules, so the two columns differ only
+    in the inverse models.
+    """
+    from .. import fusion
+
+    if pre.sonar_inverse == "paper" and pre.sift_inverse == "paper":
+        return None
+    mapper = survey.mapper
+    paper = fusion.replay(survey.recording, survey.spec, footprint=footprint,
+                          sonar_model=fusion.SonarModel(no_echo=pre.no_echo, inverse="paper"),
+                          sift_model=fusion.SiftModel(inverse="paper"),
+                          stereo_config=mapper.stereo_config, fusion=mapper.fusion)
+    truth = np.asarray(survey.truth, dtype=bool)
+    maps = paper.maps()
+    scores = fusion.score_mapper(paper, truth, maps=maps)
+    claims, common = paper_claims(paper, maps, scores, truth)
+    return {"sonar_model": "paper", "sift_model": "paper", "maps": scores,
+            "maps_visible": fusion.score_mapper(paper, truth, maps=maps, cells=masks),
+            "claims": claims, "brier_on_sonar_cells": common}
+
+
 def reproduce(
     out: str,
     *,
@@ -43,6 +96,7 @@ def reproduce(
     ds_fusion: str | None = None,
     reliability: tuple[float, float] | None = None,
     sonar_model: str | None = None,
+    sift_model: str | None = None,
 ) -> dict:
     """Run the experiment and write every output into ``out``.
 
@@ -76,6 +130,9 @@ def reproduce(
         the fused maps of this survey under every rule besides.
     sonar_model : {"paper", "calibrated"}, optional
         The sonar inverse model (``Preset.sonar_inverse``); the preset's by default.
+    sift_model : {"paper", "calibrated"}, optional
+        The SIFT landmark inverse model (``Preset.sift_inverse``); the
+        preset's by default.
 
     Returns
     -------
@@ -90,15 +147,17 @@ def reproduce(
         choose_goal,
         drive_closed_loop,
         explore_radii,
+        footprint_outline,
         make_survey_world,
         plan_and_drive,
         run_survey,
         survey_metrics,
     )
-    from .visible import score_visible
+    from .visible import score_visible, visible_masks
 
     pre = get_preset(preset, no_echo=no_echo, survey=survey, bayes_fusion=bayes_fusion,
-                     ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model)
+                     ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model,
+                     sift_model=sift_model)
     t0 = time.perf_counter()
     # Build the world first: an unknown scene or a bad start fails before anything is written.
     world = make_survey_world(scene, seed=seed, start=start, preset=pre)
@@ -122,7 +181,9 @@ def reproduce(
             raise ValueError(f"goal {goal} lies outside the map {spec.extent}")
         maps = mapper.maps()
         map_scores = fusion.score_mapper(mapper, truth, maps=maps)
-        visible = score_visible(survey, world, maps)
+        masks = visible_masks(survey, world)
+        visible = score_visible(survey, world, maps, masks)
+        paper_side = paper_model_scores(survey, pre, masks, footprint_outline(world))
         rule_scores = score_fusion_rules(mapper, truth)
         paths = plan_and_drive(world, maps, PLAN_MAPS, spec, truth, start_pose, goal, pre,
                                seed=seed, observed=mapper.observed("fused"))
@@ -188,23 +249,7 @@ def reproduce(
                      settings=survey.settings)
 
     # --- metrics + report ------------------------------------------------
-    brier = {k: v["brier"] for k, v in map_scores.items()}
-    claims = {
-        "Bayes fused beats Bayes sonar-only on Brier": brier["bayes_fused"] < brier["bayes_sonar"],
-        "DS fused beats DS sonar-only on Brier": brier["ds_fused"] < brier["ds_sonar"],
-    }
-    # The per-variant scores use each variant's own observed cells; the claim
-    # is also checked on the cells the sonar observed, the same cells for both.
-    sonar_obs = np.asarray(mapper.observed("sonar"), dtype=bool)
-    common = {}
-    for method in ("bayes", "ds"):
-        for sensors in ("sonar", "fused"):
-            key = f"{method}_{sensors}"
-            common[key] = float(fusion.map_metrics(maps[key], truth, sonar_obs)["brier"])
-    claims["Bayes fused beats Bayes sonar-only on Brier over the sonar's cells"] = (
-        common["bayes_fused"] < common["bayes_sonar"])
-    claims["DS fused beats DS sonar-only on Brier over the sonar's cells"] = (
-        common["ds_fused"] < common["ds_sonar"])
+    claims, common = paper_claims(mapper, maps, map_scores, truth)
     metrics = {
         "version": 1,
         "run": {
@@ -212,6 +257,7 @@ def reproduce(
             "preset": pre.name, "resolution": spec.resolution, "start": list(start_pose),
             "goal": list(goal), "plan_robot_radius": plan_radius(world, pre),
             "no_echo": pre.no_echo, "sonar_model": pre.sonar_inverse,
+            "sift_model": pre.sift_inverse,
             "fusion": mapper.fusion.to_dict(),
             "truth_robot_radius": judge_radius(world),
             "n_scans": survey.n_scans,
@@ -231,6 +277,7 @@ def reproduce(
                         for k, v in closed.items()},
         "claims": claims,
         "brier_on_sonar_cells": common,
+        "paper_model": paper_side,
         "fusion_rules": rule_scores,
     }
     write_json(os.path.join(out, "metrics.json"), metrics)

@@ -139,6 +139,11 @@ class Preset:
         The sonar inverse model (``fusion.SonarModel.inverse``): the paper's
         equations, or the measured table that ships with the package
         (``sonarsift calibrate``, docs/model.md).
+    sift_inverse : {"paper", "calibrated"}
+        The SIFT landmark inverse model (``fusion.SiftModel.inverse``): the
+        assumed footprint and free-ray weights of ``fusion.StereoConfig``,
+        or the measured table that ships with the package (``sonarsift
+        calibrate``, docs/model.md).
     """
 
     name: str
@@ -160,13 +165,18 @@ class Preset:
     t_o: float = 0.9
     reliability: tuple[float, float] = (1.0, 1.0)
     sonar_inverse: str = "paper"
+    sift_inverse: str = "paper"
 
     def __post_init__(self) -> None:
         from ..fusion.sonar import INVERSE_MODELS
+        from ..fusion.stereo_calibration import INVERSE_MODELS as SIFT_MODELS
 
         if self.sonar_inverse not in INVERSE_MODELS:
             raise ValueError(f"sonar model must be one of {', '.join(INVERSE_MODELS)}, "
                              f"got {self.sonar_inverse!r}")
+        if self.sift_inverse not in SIFT_MODELS:
+            raise ValueError(f"SIFT model must be one of {', '.join(SIFT_MODELS)}, "
+                             f"got {self.sift_inverse!r}")
         # Validated (and normalised: a JSON list becomes a tuple) by the
         # fusion's own config, so a preset cannot hold a rule the Mapper refuses.
         cfg = self.fusion_config()
@@ -199,6 +209,12 @@ class Preset:
 
         return SonarModel(no_echo=self.no_echo, inverse=self.sonar_inverse)
 
+    def sift_model(self):
+        """Return the ``fusion.SiftModel`` of this preset (the SIFT landmark inverse model)."""
+        from ..fusion.stereo_calibration import SiftModel
+
+        return SiftModel(inverse=self.sift_inverse)
+
     def fusion_config(self):
         """Return the ``fusion.FusionConfig`` of this preset's fusion settings."""
         from ..fusion.combine import FusionConfig
@@ -228,12 +244,14 @@ PRESETS: dict[str, Preset] = {
 def get_preset(name: str, *, no_echo: str | None = None, survey: str | None = None,
                bayes_fusion: str | None = None, ds_fusion: str | None = None,
                reliability: tuple[float, float] | None = None,
-               sonar_model: str | None = None) -> Preset:
+               sonar_model: str | None = None, sift_model: str | None = None) -> Preset:
     """Return the preset called ``name`` (``ValueError`` naming the choices otherwise).
 
     ``no_echo`` overrides the preset's no-echo rule (``"skip"`` or ``"free"``),
     ``survey`` its survey mode (:data:`SURVEY_MODES`), ``bayes_fusion``,
-    ``ds_fusion`` and ``reliability`` its fusion rules (see :class:`Preset`).
+    ``ds_fusion`` and ``reliability`` its fusion rules, ``sonar_model`` and
+    ``sift_model`` its inverse models (``"paper"`` or ``"calibrated"``; see
+    :class:`Preset`).
     """
     try:
         pre = PRESETS[name]
@@ -242,7 +260,8 @@ def get_preset(name: str, *, no_echo: str | None = None, survey: str | None = No
     changes = {k: v for k, v in (("no_echo", no_echo), ("survey", survey),
                                  ("bayes_fusion", bayes_fusion), ("ds_fusion", ds_fusion),
                                  ("reliability", reliability),
-                                 ("sonar_inverse", sonar_model)) if v is not None}
+                                 ("sonar_inverse", sonar_model),
+                                 ("sift_inverse", sift_model)) if v is not None}
     return dataclasses.replace(pre, **changes) if changes else pre
 
 
@@ -397,7 +416,7 @@ class SurveyResult:
 def mapper_settings(mapper) -> dict:
     """JSON-able settings of a Mapper (to rebuild an identical one on replay)."""
     out: dict[str, Any] = {"t_o": float(mapper.t_o), "fusion": mapper.fusion.to_dict()}
-    for name in ("sonar_model", "stereo_config"):
+    for name in ("sonar_model", "sift_model", "stereo_config"):
         obj = getattr(mapper, name, None)
         if obj is not None and hasattr(obj, "to_dict"):
             out[name] = obj.to_dict()
@@ -565,7 +584,7 @@ def run_survey(
     # env's (defaults) with this run's no-echo rule, so the env and the
     # benchmarks map alike.
     mapper = fusion.Mapper(spec, sonar_model=preset.sonar_model(),
-                           fusion=preset.fusion_config())
+                           sift_model=preset.sift_model(), fusion=preset.fusion_config())
     if not explore:
         follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
         explorer = None

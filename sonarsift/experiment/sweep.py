@@ -155,7 +155,8 @@ def run_task(task: dict) -> dict:
 #: A task's fusion settings (``task["fusion"]``, the preset's fields) where a
 #: task or manifest of an older sonarsift has none: the rules it was run with.
 _FUSION_DEFAULTS = {"bayes_fusion": "t_o", "ds_fusion": "dempster", "t_o": 0.9,
-                    "reliability": [1.0, 1.0], "sonar_inverse": "paper"}
+                    "reliability": [1.0, 1.0], "sonar_inverse": "paper",
+                    "sift_inverse": "paper"}
 
 
 def _task_fusion(task: dict) -> dict:
@@ -506,13 +507,15 @@ def bench(
     ds_fusion: str | None = None,
     reliability: tuple[float, float] | None = None,
     sonar_model: str | None = None,
+    sift_model: str | None = None,
 ) -> dict:
     """Run (or resume) the sweep and write results, summary and plots into ``out``.
 
     ``family`` is the scene generator (one of ``sim.SCENE_FAMILIES``:
     ``"random"`` offices, ``"corridor"``, ...), layout seed = scene index;
-    ``no_echo``, ``survey`` and the fusion settings ``bayes_fusion``,
-    ``ds_fusion``, ``reliability`` override the preset's. Whatever the
+    ``no_echo``, ``survey``, the fusion settings ``bayes_fusion``,
+    ``ds_fusion``, ``reliability`` and the inverse models ``sonar_model``,
+    ``sift_model`` override the preset's. Whatever the
     rules of the rows, each task also scores the fused maps under every
     rule (``info.fusion_rules``, summarised in ``summary["fusion_rules"]``).
 
@@ -549,12 +552,14 @@ def bench(
         raise ValueError(f"--family must be one of {', '.join(sim.SCENE_FAMILIES)}, "
                          f"got {family!r}")
     pre = get_preset(preset, no_echo=no_echo, survey=survey, bayes_fusion=bayes_fusion,
-                     ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model)
+                     ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model,
+                     sift_model=sift_model)
     settings = _settings(pre, family)
     _open_results(out, settings)
     done = _load_done(out, settings["preset"])
     fusion = {"bayes_fusion": pre.bayes_fusion, "ds_fusion": pre.ds_fusion, "t_o": pre.t_o,
-              "reliability": list(pre.reliability), "sonar_inverse": pre.sonar_inverse}
+              "reliability": list(pre.reliability), "sonar_inverse": pre.sonar_inverse,
+              "sift_inverse": pre.sift_inverse}
     all_tasks = [{"scene": i, "seed": j, "preset": pre.name, "no_echo": pre.no_echo,
                   "survey": pre.survey, "family": family, "fusion": fusion}
                  for i in range(scenes) for j in range(seeds)]

@@ -80,8 +80,28 @@ def test_saved_maps_and_nav2_match_the_metrics(fast_run):
 
 
 def test_ds_fused_map_beats_sonar_only_on_brier(fast_run):
+    # The paper's claim, with the paper's models (the preset's default).
     _, m = fast_run
+    assert m["run"]["sonar_model"] == "paper"
+    assert m["paper_model"] is None
     assert m["maps"]["ds_fused"]["brier"] < m["maps"]["ds_sonar"]["brier"]
+
+
+def test_a_calibrated_run_reports_the_paper_models_beside_it(cli, tmp_path):
+    rc, _, err = cli("reproduce", "--preset", "tiny", "--sonar-model", "calibrated",
+                     "--out", str(tmp_path))
+    assert rc == 0, err
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["run"]["sonar_model"] == "calibrated"
+    paper = m["paper_model"]
+    assert paper["sonar_model"] == "paper"
+    assert set(paper["maps"]) == set(m["maps"]) == set(paper["maps_visible"])
+    # Only the sonar model differs: the SIFT-only maps are the same maps, the sonar
+    # maps are not.
+    for k in ("bayes_sift", "ds_sift"):
+        assert paper["maps"][k] == m["maps"][k]
+    assert paper["maps"]["bayes_sonar"] != m["maps"]["bayes_sonar"]
+    assert "The paper's inverse models, side by side" in (tmp_path / "report.md").read_text()
 
 
 @pytest.mark.xfail(strict=True, reason=(

@@ -10,8 +10,9 @@ from _bench_helpers import needs_world
 
 from sonarsift import fusion
 from sonarsift.cli import main
-from sonarsift.experiment.calibrate import CALIBRATION_SEED0, DISCOUNTS
+from sonarsift.experiment.calibrate import CALIBRATION_SEED0, DISCOUNTS, SIFT_DISCOUNTS
 from sonarsift.fusion.calibration import SonarCalibration
+from sonarsift.fusion.stereo_calibration import SiftCalibration
 
 
 def _one_error(capsys, rc, *needles):
@@ -53,6 +54,20 @@ def test_a_tiny_calibration_measures_the_sonar_and_fits_its_reliability(tmp_path
     # The table maps: a model built on it runs on the same sonar.
     model = fusion.SonarModel(inverse="calibrated", calibration=table)
     assert model.table() is table
+    # The SIFT table of the same surveys, next to the sonar's by default.
+    sift = SiftCalibration.load(tmp_path / "sift_calibration.json")
+    sprov = sift.provenance
+    assert sprov["families"] == ["corridor"]
+    assert sprov["n_frames"] > 0
+    assert sprov["n_landmarks"] > 0
+    assert sift.hit_counts.sum() + sift.ray_counts.sum() > 0
+    sfit = sprov["discount_fit"]["brier"]
+    assert set(map(float, sfit)) == set(SIFT_DISCOUNTS)
+    assert sift.discount == min(map(float, sfit), key=lambda a: sfit[str(a)])
+    # A landmark's own cell is occupied more often than a cell a metre before it.
+    near = sift.hit_occupied[:, 0].sum() / sift.hit_counts[:, 0].sum()
+    far = sift.bins.offset_edges[:-1] >= 1.0
+    assert sift.ray_occupied[:, far].sum() / sift.ray_counts[:, far].sum() < near
 
 
 @pytest.mark.parametrize(("argv", "needles"), [
@@ -68,6 +83,12 @@ def test_bad_input_is_one_line(tmp_path, capsys, argv, needles):
 def test_out_that_is_a_folder_is_refused_before_any_survey(tmp_path, capsys):
     rc = main(["calibrate", "--seeds", "1", "--out", str(tmp_path)])
     _one_error(capsys, rc, "is a folder")
+    rc = main(["calibrate", "--seeds", "1", "--out", str(tmp_path / "s.json"),
+               "--out-sift", str(tmp_path)])
+    _one_error(capsys, rc, "SIFT calibration path", "is a folder")
+    rc = main(["calibrate", "--seeds", "1", "--out", str(tmp_path / "s.json"),
+               "--out-sift", str(tmp_path / "s.json")])
+    _one_error(capsys, rc, "both be written to")
 
 
 def test_the_shipped_table_is_valid_and_says_where_it_came_from():

@@ -232,3 +232,20 @@ def test_refused_reset_leaves_the_episode_and_the_generator_as_they_were(env_id)
     _assert_same(_episode(a, actions), _episode(b, actions))
     a.close()
     b.close()
+
+
+def test_unknown_sonar_model_is_refused_and_both_models_map():
+    from sonarsift.sim.env import OfficeNavEnv
+
+    with pytest.raises(ValueError, match="sonar_model must be one of paper, calibrated"):
+        OfficeNavEnv(sonar_model="learned")
+    maps = {}
+    for model in ("paper", "calibrated"):
+        env = OfficeNavEnv(sonar_model=model, use_sift=False, map_resolution=0.05)
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step(np.zeros(2, np.float32))
+        maps[model] = env.mapper.layer("bayes_sonar").copy()
+        env.close()
+    # Same readings (same seed, the robot standing still), different evidence.
+    assert not np.array_equal(maps["paper"], maps["calibrated"])

@@ -21,41 +21,52 @@ from sonarsift.fusion.calibration import (
 APERTURE = math.radians(25.0)
 
 
-def _reference(scans, truth, spec, bins):
-    """Plain-numpy binning of every cell centre of every cone (no shared code)."""
-    counts = np.zeros(bins.shape)
-    occ = np.zeros(bins.shape)
+def _cone_bins(scan, k, spec, bins, use_no_echo=True):
+    """Plain numpy: the bins of every cell centre in reading k's cone (no shared code).
+
+    Returns ``(inside, rb, qb, ub)`` (cell masks and per-cell bin indices), or None
+    when the reading is not used.
+    """
     rows, cols = spec.shape
     yy, xx = np.mgrid[0:rows, 0:cols]
     cx = spec.origin[0] + (xx + 0.5) * spec.resolution
     cy = spec.origin[1] + (yy + 0.5) * spec.resolution
     n_r = bins.range_edges.size - 1
+    half = 0.5 * scan.aperture
+    x, y, th = scan.poses[k]
+    if scan.no_echo[k] or scan.ranges[k] >= scan.max_range:
+        if not use_no_echo:
+            return None
+        r, rb, r_far = scan.max_range, n_r, scan.max_range
+    else:
+        r = scan.ranges[k]
+        rb = int(np.searchsorted(bins.range_edges, r, side="right")) - 1
+        if r < scan.min_range or not 0 <= rb < n_r:
+            return None
+        r_far = min(r + bins.offset_edges[-1], scan.max_range)
+    dx, dy = cx - x, cy - y
+    d = np.hypot(dx, dy)
+    phi = np.arctan2(dy * math.cos(th) - dx * math.sin(th), dx * math.cos(th) + dy * math.sin(th))
+    inside = (d <= r_far) & (d >= scan.min_range) & (np.abs(phi) <= half) & (d > 0)
+    u = d - r
+    inside &= u < bins.offset_edges[-1]
+    qb = np.minimum(np.searchsorted(bins.bearing_edges, np.abs(phi) / half, side="right") - 1,
+                    bins.bearing_edges.size - 2)
+    ub = np.clip(np.searchsorted(bins.offset_edges, u, side="right") - 1, 0,
+                 bins.offset_edges.size - 2)
+    return inside, rb, qb, ub
+
+
+def _reference(scans, truth, spec, bins):
+    """Plain-numpy binning of every cell centre of every cone."""
+    counts = np.zeros(bins.shape)
+    occ = np.zeros(bins.shape)
     for scan in scans:
-        half = 0.5 * scan.aperture
         for k in range(len(scan)):
-            x, y, th = scan.poses[k]
-            if scan.no_echo[k] or scan.ranges[k] >= scan.max_range:
-                r, rb = scan.max_range, n_r
-                r_far = scan.max_range
-            else:
-                r = scan.ranges[k]
-                if r < scan.min_range:
-                    continue
-                rb = int(np.searchsorted(bins.range_edges, r, side="right")) - 1
-                if not 0 <= rb < n_r:
-                    continue
-                r_far = min(r + bins.offset_edges[-1], scan.max_range)
-            dx, dy = cx - x, cy - y
-            d = np.hypot(dx, dy)
-            phi = np.arctan2(dy * math.cos(th) - dx * math.sin(th),
-                             dx * math.cos(th) + dy * math.sin(th))
-            inside = (d <= r_far) & (d >= scan.min_range) & (np.abs(phi) <= half) & (d > 0)
-            u = d - r
-            inside &= u < bins.offset_edges[-1]
-            q = np.minimum(np.abs(phi) / half, 1.0)
-            qb = np.minimum(np.searchsorted(bins.bearing_edges, q, side="right") - 1,
-                            bins.bearing_edges.size - 2)
-            ub = np.clip(np.searchsorted(bins.offset_edges, u, side="right") - 1, 0, None)
+            cone = _cone_bins(scan, k, spec, bins)
+            if cone is None:
+                continue
+            inside, rb, qb, ub = cone
             for i, j in zip(*np.nonzero(inside), strict=True):
                 counts[rb, qb[i, j], ub[i, j]] += 1
                 occ[rb, qb[i, j], ub[i, j]] += truth[i, j]
@@ -204,38 +215,14 @@ from sonarsift.fusion.sonar import scan_evidence, sonar_evidence  # noqa: E402
 def _lookup_reference(cal, model, scan, spec):
     """Plain-numpy evidence of the table model: each cone cell's bin, looked up."""
     phi_o_t, phi_e_t = cal.evidence(model.m_max)
-    bins = cal.bins
-    rows, cols = spec.shape
-    yy, xx = np.mgrid[0:rows, 0:cols]
-    cx = spec.origin[0] + (xx + 0.5) * spec.resolution
-    cy = spec.origin[1] + (yy + 0.5) * spec.resolution
     out = []
-    n_r = bins.range_edges.size - 1
     for k in range(len(scan)):
-        x, y, th = scan.poses[k]
-        if scan.no_echo[k] or scan.ranges[k] >= scan.max_range:
-            if model.no_echo != "free":
-                continue
-            r, rb, r_far = scan.max_range, n_r, scan.max_range
-        else:
-            r = scan.ranges[k]
-            rb = int(np.searchsorted(bins.range_edges, r, side="right")) - 1
-            if r < scan.min_range or not 0 <= rb < n_r:
-                continue
-            r_far = min(r + bins.offset_edges[-1], scan.max_range)
-        dx, dy = cx - x, cy - y
-        d = np.hypot(dx, dy)
-        phi = np.arctan2(dy * math.cos(th) - dx * math.sin(th),
-                         dx * math.cos(th) + dy * math.sin(th))
-        half = 0.5 * scan.aperture
-        inside = (d <= r_far) & (d >= scan.min_range) & (np.abs(phi) <= half) & (d > 0)
-        u = d - r
-        inside &= u < bins.offset_edges[-1]
-        qb = np.minimum(np.searchsorted(bins.bearing_edges, np.abs(phi) / half, side="right") - 1,
-                        bins.bearing_edges.size - 2)
-        ub = np.clip(np.searchsorted(bins.offset_edges, u, side="right") - 1, 0, None)
-        po = np.where(inside, phi_o_t[rb, qb, np.minimum(ub, bins.offset_edges.size - 2)], 0)
-        pe = np.where(inside, phi_e_t[rb, qb, np.minimum(ub, bins.offset_edges.size - 2)], 0)
+        cone = _cone_bins(scan, k, spec, cal.bins, use_no_echo=model.no_echo == "free")
+        if cone is None:
+            continue
+        inside, rb, qb, ub = cone
+        po = np.where(inside, phi_o_t[rb, qb, ub], 0)
+        pe = np.where(inside, phi_e_t[rb, qb, ub], 0)
         keep = (po != 0) | (pe != 0)
         out.append((np.flatnonzero(keep), po.ravel()[keep.ravel()].astype(np.float32),
                     pe.ravel()[keep.ravel()].astype(np.float32)))

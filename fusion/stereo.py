@@ -467,8 +467,8 @@ _FLAT_PATCH = 1.0
 _PATCH_MAX_HALF = 15
 
 
-def _patch_check(gl: np.ndarray, gr: np.ndarray, ul: np.ndarray, vl: np.ndarray,
-                 d: np.ndarray, cfg: StereoConfig) -> np.ndarray:
+def patch_consistency(gl: np.ndarray, gr: np.ndarray, ul: np.ndarray, vl: np.ndarray,
+                      d: np.ndarray, cfg: StereoConfig) -> np.ndarray:
     """Which matches the dense epipolar correlation confirms (``StereoConfig.patch_check``).
 
     For each match, the ``(2h+1)²`` left patch around the keypoint (``h =
@@ -713,7 +713,7 @@ def detect_landmarks(
     if cfg.patch_check and np.any(keep):
         # Last, on the fewest matches: each test is per match, so the order
         # does not change the result.
-        keep[keep] = _patch_check(gl, gr, ul[keep], vl[keep], d[keep], cfg)
+        keep[keep] = patch_consistency(gl, gr, ul[keep], vl[keep], d[keep], cfg)
     if not np.any(keep):
         return empty
     pc, pw, d = pc[keep], pw[keep], d[keep]
@@ -789,11 +789,11 @@ def _footprints(
 
     Returns flat cell indices (may repeat across landmarks) and values.
     """
-    index, _, m2 = _footprint_pairs(p, cov, spec, cfg.footprint_sigmas)
+    index, _, m2 = footprint_pairs(p, cov, spec, cfg.footprint_sigmas)
     return index, cfg.w_occupied * np.exp(-0.5 * m2)
 
 
-def _footprint_pairs(
+def footprint_pairs(
     p: np.ndarray, cov: np.ndarray, spec: GridSpec, k: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every (cell, landmark) pair of the footprints truncated at Mahalanobis distance ``k``.

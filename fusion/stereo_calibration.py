@@ -225,7 +225,7 @@ def landmark_bins(lm: Landmarks, spec: GridSpec, bins: SiftBins) -> LandmarkBins
         GridSpec, or a covariance has a negative variance.
     """
     from .raycast import ray_cells
-    from .stereo import _footprint_pairs
+    from .stereo import footprint_pairs
 
     if not isinstance(lm, Landmarks):
         raise ValueError(f"expected Landmarks, got {type(lm).__name__}")
@@ -249,7 +249,7 @@ def landmark_bins(lm: Landmarks, spec: GridSpec, bins: SiftBins) -> LandmarkBins
     lid = np.arange(p.shape[0])
 
     # Hits: the landmark nearest in m (ties: the nearer one, then the first).
-    cell, li, m2 = _footprint_pairs(p, cov, spec, float(bins.mahalanobis_edges[-1]))
+    cell, li, m2 = footprint_pairs(p, cov, spec, float(bins.mahalanobis_edges[-1]))
     order, first = _first_per_cell((lid[li], rho[li], m2), cell)
     hit_index = cell[order][first]
     support = np.diff(np.append(first, cell.size))

@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sonarsift.fusion import StereoConfig, detect_landmarks
-from sonarsift.fusion.stereo import _patch_check, ratio_matches
+from sonarsift.fusion.stereo import patch_consistency, ratio_matches
 
 H, W = 240, 320
 FX = FY = 300.0
@@ -246,12 +246,12 @@ def test_patch_check_confirms_true_disparities_and_rejects_wrong_ones() -> None:
     cfg = StereoConfig()
     # A random texture has no twin along the row, but an 11x11 patch now and then has a
     # second peak within the margin somewhere in the 200 px range: most pass, not all.
-    assert np.mean(_patch_check(left, right, u, v, np.full(u.size, 15.0), cfg)) >= 0.9
+    assert np.mean(patch_consistency(left, right, u, v, np.full(u.size, 15.0), cfg)) >= 0.9
     # Off by 4 px: the correlation peaks elsewhere (at the true 15 px).
-    assert not np.any(_patch_check(left, right, u, v, np.full(u.size, 19.0), cfg))
+    assert not np.any(patch_consistency(left, right, u, v, np.full(u.size, 19.0), cfg))
     # Without a margin only the peak's position is tested: every true disparity passes.
     loose = StereoConfig(patch_margin=0.0)
-    assert np.all(_patch_check(left, right, u, v, np.full(u.size, 15.0), loose))
+    assert np.all(patch_consistency(left, right, u, v, np.full(u.size, 15.0), loose))
 
 
 def test_patch_check_rejects_a_texture_that_repeats_along_the_epipolar_line() -> None:
@@ -261,10 +261,10 @@ def test_patch_check_rejects_a_texture_that_repeats_along_the_epipolar_line() ->
     left, right = plane(15, np.tile(tile, (1, (W + 64) // 24 + 1)))
     u, v = grid_points()
     cfg = StereoConfig()
-    assert not np.any(_patch_check(left, right, u, v, np.full(u.size, 15.0), cfg))
+    assert not np.any(patch_consistency(left, right, u, v, np.full(u.size, 15.0), cfg))
     # With the disparity range cut to one period, the true match is unique again.
     narrow = StereoConfig(d_min=5.0, d_max=25.0)
-    assert np.all(_patch_check(left, right, u, v, np.full(u.size, 15.0), narrow))
+    assert np.all(patch_consistency(left, right, u, v, np.full(u.size, 15.0), narrow))
 
 
 def test_patch_check_grows_flat_patches_and_fails_flat_regions() -> None:
@@ -281,9 +281,9 @@ def test_patch_check_grows_flat_patches_and_fails_flat_regions() -> None:
     u = np.array([21 * 5 + 10.0, 21 * 9 + 10.0])
     v = np.array([21 * 3 + 10.0, 21 * 5 + 10.0])
     cfg = StereoConfig(d_max=19.0)  # one grid period: the true disparity is unique
-    assert np.all(_patch_check(left, right, u, v, np.full(2, 15.0), cfg))
+    assert np.all(patch_consistency(left, right, u, v, np.full(2, 15.0), cfg))
     flat = np.full((H, W), 128, np.uint8)
-    assert not np.any(_patch_check(flat, flat, u, v, np.full(2, 15.0), cfg))
+    assert not np.any(patch_consistency(flat, flat, u, v, np.full(2, 15.0), cfg))
 
 
 def test_patch_check_passes_what_it_cannot_judge() -> None:
@@ -291,7 +291,7 @@ def test_patch_check_passes_what_it_cannot_judge() -> None:
     left, right = plane(15, texture(np.random.default_rng(7), H, W + 64))
     u = np.array([2.0, 300.0, 160.0])
     v = np.array([120.0, 1.0, 238.5])
-    assert np.all(_patch_check(left, right, u, v, np.full(3, 40.0), StereoConfig()))
+    assert np.all(patch_consistency(left, right, u, v, np.full(3, 40.0), StereoConfig()))
 
 
 # ------------------------------------------------------------------ end to end

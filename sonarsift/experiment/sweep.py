@@ -152,18 +152,18 @@ def run_task(task: dict) -> dict:
 # --- results folder -------------------------------------------------------
 
 
-#: A task's fusion settings (``task["fusion"]``, the preset's fields) where a
-#: task or manifest of an older sonarsift has none: the rules it was run with.
-_FUSION_DEFAULTS = {"bayes_fusion": "t_o", "ds_fusion": "dempster", "t_o": 0.9,
-                    "reliability": [1.0, 1.0], "sonar_inverse": "paper",
-                    "sift_inverse": "paper"}
+#: A task's model and fusion settings (``task["fusion"]``: the preset's fields)
+#: where a task or manifest names none of them: the presets' defaults.
+TASK_DEFAULTS = {"bayes_fusion": "t_o", "ds_fusion": "dempster", "t_o": 0.9,
+                 "reliability": [1.0, 1.0], "sonar_inverse": "paper",
+                 "sift_inverse": "paper"}
 
 
 def _task_fusion(task: dict) -> dict:
     """Return the preset fields of a task's fusion settings (defaults where it has none)."""
     fz = task.get("fusion")
     fz = fz if isinstance(fz, dict) else {}
-    return {k: fz.get(k, v) for k, v in _FUSION_DEFAULTS.items()}
+    return {k: fz.get(k, v) for k, v in TASK_DEFAULTS.items()}
 
 
 def _settings(preset, family: str = "random") -> dict:
@@ -241,7 +241,7 @@ def _check_manifest(data, path: str, settings: dict) -> None:
     if isinstance(have.get("preset"), dict):
         # A folder written before the presets had fusion settings was run
         # with the defaults: it resumes and compares as such.
-        have = {**have, "preset": {**_FUSION_DEFAULTS, **have["preset"]}}
+        have = {**have, "preset": {**TASK_DEFAULTS, **have["preset"]}}
     diffs = _differences(have, json.loads(json.dumps(settings)))
     if diffs:
         more = f"; {len(diffs) - 3} more" if len(diffs) > 3 else ""
@@ -300,7 +300,7 @@ def _check_task(data, path: str, preset: dict) -> None:
                                   "fusion": _task_fusion(task)}))
     want = json.loads(json.dumps({
         "preset": preset.get("name"), "no_echo": preset.get("no_echo", "free"),
-        "fusion": {k: preset.get(k, v) for k, v in _FUSION_DEFAULTS.items()}}))
+        "fusion": {k: preset.get(k, v) for k, v in TASK_DEFAULTS.items()}}))
     for key in have:
         if have[key] != want[key]:
             raise bad(f"was run with {key} {have[key]!r}, but the folder's manifest says "

@@ -98,3 +98,19 @@ def test_the_shipped_table_is_valid_and_says_where_it_came_from():
     assert prov["layout_seeds"][0] >= CALIBRATION_SEED0
     assert 0 < table.discount <= 1
     assert json.loads(json.dumps(table.to_dict()))["version"] == 1
+
+
+def test_a_task_without_model_settings_means_the_presets_defaults():
+    # A task file written without some of these keys is read as run with the
+    # preset's defaults; the two lists must not drift apart.
+    import dataclasses
+
+    from sonarsift.experiment import sweep
+    from sonarsift.experiment.survey import Preset
+
+    defaults = Preset("x")
+    for key, value in sweep.TASK_DEFAULTS.items():
+        have = getattr(defaults, key)
+        assert (list(have) if isinstance(have, tuple) else have) == value, key
+    fields = {f.name for f in dataclasses.fields(Preset)}
+    assert {"sonar_inverse", "sift_inverse"} <= fields

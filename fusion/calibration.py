@@ -205,6 +205,58 @@ def read_table(path: str | os.PathLike, what: str) -> Any:
         raise ValueError(f"cannot read {what} {os.fspath(path)!r}: {exc}") from None
 
 
+def check_count_tables(obj: Any, tables) -> None:
+    """Check and normalise the count arrays of a calibration table ``obj`` (frozen dataclass).
+
+    ``tables`` lists ``(counts_name, occupied_name, shape)``: each array becomes
+    float64 of that shape, finite and >= 0, with ``occupied <= counts``; all the
+    tables together must hold a sample.
+    """
+    owner = type(obj).__name__
+    total = 0.0
+    for counts_name, occupied_name, shape in tables:
+        for name in (counts_name, occupied_name):
+            try:
+                a = np.asarray(getattr(obj, name), dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"{owner}.{name} is not an array of numbers") from None
+            if a.shape != tuple(shape):
+                raise ValueError(f"{owner}.{name} has shape {a.shape}, the bins give "
+                                 f"{tuple(shape)}")
+            if not np.all(np.isfinite(a)) or np.any(a < 0):
+                raise ValueError(f"{owner}.{name} must be finite and >= 0")
+            object.__setattr__(obj, name, a)
+        if np.any(getattr(obj, occupied_name) > getattr(obj, counts_name)):
+            raise ValueError(f"{owner}.{occupied_name} exceeds {counts_name} in some bin")
+        total += float(getattr(obj, counts_name).sum())
+    if not total > 0:
+        raise ValueError(f"{owner} has no samples")
+
+
+def check_table_numbers(obj: Any, names) -> None:
+    """Check the scalar fields of a calibration table: finite numbers, made float.
+
+    ``resolution > 0``, ``strength >= 0`` and ``0 < discount <= 1`` are checked
+    too, being fields of every table.
+    """
+    owner = type(obj).__name__
+    for name in names:
+        v = getattr(obj, name)
+        if (isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer)
+                or not math.isfinite(v)):
+            raise ValueError(f"{owner}.{name} must be a finite number, got {v!r}")
+        object.__setattr__(obj, name, float(v))
+    if not obj.resolution > 0:
+        raise ValueError(f"{owner}.resolution must be > 0, got {obj.resolution}")
+    if not obj.strength >= 0:
+        raise ValueError(f"{owner}.strength must be >= 0, got {obj.strength}")
+    if not 0.0 < obj.discount <= 1.0:
+        raise ValueError(f"{owner}.discount must be in (0, 1], got {obj.discount}")
+    if not isinstance(obj.provenance, dict):
+        raise ValueError(f"{owner}.provenance must be a dict, got "
+                         f"{type(obj.provenance).__name__}")
+
+
 def model_table(value: Any, cls: type, owner: str, inverse: str):
     """Check the ``calibration`` argument of an inverse model (``SonarModel``, ``SiftModel``).
 
@@ -265,32 +317,13 @@ class SonarCalibration:
     def __post_init__(self) -> None:
         if not isinstance(self.bins, SonarBins):
             raise ValueError(f"bins must be SonarBins, got {type(self.bins).__name__}")
-        for name in ("counts", "occupied"):
-            a = np.asarray(getattr(self, name), dtype=np.float64)
-            if a.shape != self.bins.shape:
-                raise ValueError(f"SonarCalibration.{name} has shape {a.shape}, "
-                                 f"the bins give {self.bins.shape}")
-            if not np.all(np.isfinite(a)) or np.any(a < 0):
-                raise ValueError(f"SonarCalibration.{name} must be finite and >= 0")
-            object.__setattr__(self, name, a)
-        if np.any(self.occupied > self.counts):
-            raise ValueError("SonarCalibration.occupied exceeds counts in some bin")
-        if not self.counts.sum() > 0:
-            raise ValueError("SonarCalibration has no samples")
-        for name in ("aperture", "min_range", "max_range", "resolution", "strength",
-                     "discount"):
-            v = getattr(self, name)
-            if not isinstance(v, int | float | np.floating | np.integer) or not math.isfinite(v):
-                raise ValueError(f"SonarCalibration.{name} must be a finite number, got {v!r}")
-            object.__setattr__(self, name, float(v))
+        check_count_tables(self, [("counts", "occupied", self.bins.shape)])
+        check_table_numbers(self, ("aperture", "min_range", "max_range", "resolution",
+                                   "strength", "discount"))
         if not 0.0 < self.aperture < math.pi:
             raise ValueError(f"SonarCalibration.aperture must be in (0, pi), got {self.aperture}")
         if not 0.0 <= self.min_range < self.max_range:
             raise ValueError("SonarCalibration needs 0 <= min_range < max_range")
-        if not self.resolution > 0 or not self.strength >= 0:
-            raise ValueError("SonarCalibration needs resolution > 0 and strength >= 0")
-        if not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"SonarCalibration.discount must be in (0, 1], got {self.discount}")
 
     @property
     def prior(self) -> float:

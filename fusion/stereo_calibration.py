@@ -63,7 +63,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .calibration import matched_evidence, model_table, read_table, write_table
+from .calibration import (
+    check_count_tables,
+    check_table_numbers,
+    matched_evidence,
+    model_table,
+    read_table,
+    write_table,
+)
 from .types import CellEvidence, GridSpec, Landmarks
 
 __all__ = [
@@ -387,41 +394,9 @@ class SiftCalibration:
     def __post_init__(self) -> None:
         if not isinstance(self.bins, SiftBins):
             raise ValueError(f"bins must be SiftBins, got {type(self.bins).__name__}")
-        for name, shape in (("hit_counts", self.bins.hit_shape),
-                            ("hit_occupied", self.bins.hit_shape),
-                            ("ray_counts", self.bins.ray_shape),
-                            ("ray_occupied", self.bins.ray_shape)):
-            try:
-                a = np.asarray(getattr(self, name), dtype=np.float64)
-            except (TypeError, ValueError):
-                raise ValueError(f"SiftCalibration.{name} is not an array of numbers") from None
-            if a.shape != shape:
-                raise ValueError(f"SiftCalibration.{name} has shape {a.shape}, the bins give "
-                                 f"{shape}")
-            if not np.all(np.isfinite(a)) or np.any(a < 0):
-                raise ValueError(f"SiftCalibration.{name} must be finite and >= 0")
-            object.__setattr__(self, name, a)
-        for kind in ("hit", "ray"):
-            if np.any(getattr(self, f"{kind}_occupied") > getattr(self, f"{kind}_counts")):
-                raise ValueError(f"SiftCalibration.{kind}_occupied exceeds {kind}_counts in "
-                                 "some bin")
-        if not self.hit_counts.sum() + self.ray_counts.sum() > 0:
-            raise ValueError("SiftCalibration has no samples")
-        for name in ("resolution", "strength", "discount"):
-            v = getattr(self, name)
-            if (isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer)
-                    or not math.isfinite(v)):
-                raise ValueError(f"SiftCalibration.{name} must be a finite number, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        if not self.resolution > 0:
-            raise ValueError(f"SiftCalibration.resolution must be > 0, got {self.resolution}")
-        if not self.strength >= 0:
-            raise ValueError(f"SiftCalibration.strength must be >= 0, got {self.strength}")
-        if not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"SiftCalibration.discount must be in (0, 1], got {self.discount}")
-        if not isinstance(self.provenance, dict):
-            raise ValueError("SiftCalibration.provenance must be a dict, got "
-                             f"{type(self.provenance).__name__}")
+        check_count_tables(self, [("hit_counts", "hit_occupied", self.bins.hit_shape),
+                                  ("ray_counts", "ray_occupied", self.bins.ray_shape)])
+        check_table_numbers(self, ("resolution", "strength", "discount"))
 
     @property
     def prior(self) -> float:

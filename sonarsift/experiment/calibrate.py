@@ -32,6 +32,7 @@ calibration from :data:`CALIBRATION_SEED0` up.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -89,8 +90,6 @@ def _landmarks_from(d: dict) -> list:
 
 def calibration_task(task: dict) -> dict:
     """Survey one scene; return its per-bin counts, its scans, landmarks and truth (in a worker)."""
-    import dataclasses
-
     from .. import fusion
     from ..fusion.calibration import SonarBins, accumulate_sonar
     from ..fusion.stereo_calibration import SiftBins, accumulate_sift
@@ -135,8 +134,6 @@ def _sift_briers(task: dict, spec, truth) -> dict:
     the evidence :func:`fusion.landmark_evidence` gives with
     ``SiftModel(inverse="calibrated")``, without binning each frame once per α.
     """
-    import dataclasses
-
     from .. import fusion
     from ..fusion.stereo_calibration import SiftCalibration, evidence_from_bins, landmark_bins
 
@@ -175,7 +172,6 @@ def discount_task(task: dict) -> dict:
     table = SonarCalibration.from_dict(task["table"])
     out = {}
     for alpha in task["alphas"]:
-        import dataclasses
 
         model = fusion.SonarModel(inverse="calibrated",
                                   calibration=dataclasses.replace(table, discount=alpha))
@@ -313,7 +309,6 @@ def calibrate(out: str, *, families: Sequence[str] | None = None, seeds: int = 3
     sift_provenance["discount_fit"] = {"criterion": "mean Brier over camera-visible cells, "
                                                     "Bayes and DS SIFT maps",
                                        "brier": sift_brier}
-    import dataclasses
 
     table = dataclasses.replace(table, discount=float(best), provenance=provenance)
     table.save(out)

@@ -40,7 +40,7 @@ from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs
 from .grid import astar, navigation_function
-from .guard import GuardConfig, SafetyGuard, echo_arc_points, occupied_points_near
+from .guard import GuardConfig, SafetyGuard
 
 __all__ = [
     "ExploreConfig",
@@ -347,9 +347,12 @@ class FrontierExplorer:
                 t.since += 1
             if t.since >= self.config.patience:
                 self._give_up()
-        if (self._follower is not None and self._follower.reached and self._target is not None
-                and self._target.cluster is not None):
-            self._retire(self._target)  # looked from close up: do not come back for it
+        if (self._follower is not None and self._follower.reached
+                and self._target is not None):
+            # Looked from close up: a frontier still there (behind furniture,
+            # past the sonar's range) would otherwise be picked again a cell
+            # further on, and the robot would circle it for ever.
+            self._retire(self._target)
             self._target = None
         if (self._follower is None or self._follower.reached
                 or self._since_plan >= self.config.replan_every
@@ -364,12 +367,9 @@ class FrontierExplorer:
         else:
             v, omega = self._follower.command(pose)
         if self._guard is not None:
-            cells = occupied_points_near(grid, self.spec, pose, radius=1.0,
-                                         threshold=self.config.obstacle_threshold,
-                                         box=self._guard.box)
-            vetoed = self._guard.filter(
-                pose, v, omega, speed_limits=speed_limits,
-                points=[(echo_arc_points(scan), 0.0), (cells, 0.5 * self.spec.resolution)])
+            vetoed = self._guard.check(pose, v, omega, speed_limits=speed_limits, scan=scan,
+                                       grid=grid, spec=self.spec,
+                                       threshold=self.config.obstacle_threshold)
             if vetoed is not None:
                 v, omega = vetoed
                 self._vetoes += 1

@@ -8,9 +8,14 @@ first safe one of: turning in place the way commanded, creeping straight
 ahead, turning the other way, backing off; ``(0, 0)`` when none is.
 
 Obstacle points come from the caller: the latest sonar echoes, each taken as
-the whole arc of its cone (:func:`echo_arc_points`), and the cells a map calls
-occupied near the robot (:func:`occupied_points_near`), which may lie half a
-cell nearer than their centres. Pure numpy: it works on a real robot's scans.
+the whole arc of its cone (:func:`echo_arc_points`): like nav2's collision
+monitor, the guard reads the raw sensor, not the map. An obstacle the ring
+sees cannot get inside its blind zone by the robot's own motion, because the
+sweep vetoes the approach while the echo is still beyond the minimum range;
+what only the map knows is the planner's business (its inflation). With
+``GuardConfig.map_zone`` the cells a map calls occupied within that distance
+of the chassis count too (:func:`occupied_points_near`, half a cell nearer
+than their centres), and without a scan the map within 1 m stands in for it. Pure numpy: it works on a real robot's scans.
 """
 
 from __future__ import annotations
@@ -50,6 +55,14 @@ class GuardConfig:
         Speed of the creep and back-off alternatives, as a fraction of ``v_max``.
     min_turn_fraction : float, default 0.5
         Slowest turn-in-place alternative, as a fraction of ``w_max``.
+    map_zone : float or None, default None
+        Also keep the chassis off the map's occupied cells at most this far
+        (m) from it; None: the echoes alone. Map cells next to the chassis are
+        mostly the blur of wide cones (a doorway's jambs smeared across it),
+        which vetoes every way through: on surveys over the scene families
+        (``python -m sonarsift.benchmarks.study_guard``) the map zone
+        multiplied the vetoes and halved the coverage of some scenes without
+        removing a collision.
     """
 
     margin: float = 0.03
@@ -57,8 +70,13 @@ class GuardConfig:
     step: float = 0.05
     creep_fraction: float = 0.25
     min_turn_fraction: float = 0.5
+    map_zone: float | None = None
 
     def __post_init__(self) -> None:
+        if self.map_zone is not None and not (
+                isinstance(self.map_zone, int | float) and not isinstance(self.map_zone, bool)
+                and math.isfinite(self.map_zone) and self.map_zone >= 0):
+            raise ValueError(f"GuardConfig.map_zone must be None or >= 0, got {self.map_zone!r}")
         if not (math.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"GuardConfig.margin must be >= 0, got {self.margin!r}")
         for name in ("horizon", "step"):
@@ -106,12 +124,14 @@ def echo_arc_points(scan: SonarScan | None) -> np.ndarray | None:
 
 
 def occupied_points_near(grid: np.ndarray, spec: GridSpec, pose, *, radius: float,
-                         threshold: float, box=None) -> np.ndarray | None:
+                         threshold: float, box=None,
+                         within: float | None = None) -> np.ndarray | None:
     """World centres of the cells ``grid ≥ threshold`` within a ``radius`` square of ``pose``.
 
     With ``box``, cells the footprint at ``pose`` already covers (centre within
     half a cell of it) are left out: the robot stands there, so they are map
-    blur, not obstacles.
+    blur, not obstacles. With ``box`` and ``within``, only cells at most
+    ``within`` metres from the footprint are kept.
     """
     (r0, r1), (c0, c1) = spec.world_to_cell(
         np.array([pose[0] - radius, pose[0] + radius]),
@@ -127,8 +147,13 @@ def occupied_points_near(grid: np.ndarray, spec: GridSpec, pose, *, radius: floa
     xs, ys = spec.cell_to_world(rr + r0, cc + c0)
     pts = np.stack([xs, ys], axis=1)
     if box is not None:
-        pts = pts[footprint_distances(pts, pose, box) > 0.5 * spec.resolution]
+        d = footprint_distances(pts, pose, box)
+        keep = d > 0.5 * spec.resolution
+        if within is not None:
+            keep &= d <= within
+        pts = pts[keep]
     return pts if len(pts) else None
+
 
 
 class SafetyGuard:
@@ -160,6 +185,27 @@ class SafetyGuard:
             th += omega * dt
             worst = min(worst, clearance((x, y, th)))
         return worst
+
+    def check(self, pose, v: float, omega: float, *, speed_limits: tuple[float, float],
+              scan: SonarScan | None, grid: np.ndarray | None = None,
+              spec: GridSpec | None = None,
+              threshold: float = 0.65) -> tuple[float, float] | None:
+        """:meth:`filter` on the scan's echo arcs (and, with ``map_zone``, the map's cells).
+
+        ``grid`` (high = occupied), ``spec`` and ``threshold`` give the map.
+        It is read within ``config.map_zone`` of the chassis, and, when there
+        is no scan (a caller without a range sensor), within 1 m: then the map
+        is the only evidence there is.
+        """
+        points = [(echo_arc_points(scan), 0.0)]
+        zone = self.config.map_zone
+        if zone is None and scan is None:
+            zone = 1.0
+        if zone is not None and grid is not None and spec is not None:
+            cells = occupied_points_near(grid, spec, pose, radius=zone + 0.5,
+                                         threshold=threshold, box=self.box, within=zone)
+            points.append((cells, 0.5 * spec.resolution))
+        return self.filter(pose, v, omega, speed_limits=speed_limits, points=points)
 
     def filter(self, pose, v: float, omega: float, *, speed_limits: tuple[float, float],
                points: list[tuple[np.ndarray, float]]) -> tuple[float, float] | None:

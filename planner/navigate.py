@@ -54,7 +54,7 @@ from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, clearance_grid
 from .grid import astar, navigation_function
-from .guard import GuardConfig, SafetyGuard, echo_arc_points, occupied_points_near
+from .guard import GuardConfig, SafetyGuard
 
 __all__ = ["FALLBACKS", "GoalNavigator", "NavigatorConfig"]
 
@@ -216,18 +216,15 @@ class GoalNavigator:
                       scan: SonarScan | None = None) -> tuple[float, float] | None:
         """Return the safety guard's replacement for ``(v, ω)``, or None when it stands.
 
-        The scan's echo arcs and the mapped obstacles within 1 m (the sonar is
-        blind within its minimum range) against the footprint swept along the
-        command (:class:`planner.SafetyGuard`).
+        The scan's echo arcs (and the map's occupied cells near the chassis
+        when the guard's ``map_zone`` is set) against the footprint swept along
+        the command (:class:`planner.SafetyGuard`).
         """
         if self.guard is None:
             return None
-        echoes = echo_arc_points(scan)
-        cells = occupied_points_near(grid, self.spec, pose, radius=1.0,
-                                     threshold=float(self.field_config.obstacle_threshold),
-                                     box=self.guard.box)
-        return self.guard.filter(pose, v, omega, speed_limits=speed_limits,
-                                 points=[(echoes, 0.0), (cells, 0.5 * self.spec.resolution)])
+        return self.guard.check(pose, v, omega, speed_limits=speed_limits, scan=scan,
+                                grid=grid, spec=self.spec,
+                                threshold=float(self.field_config.obstacle_threshold))
 
     # -------------------------------------------------------------- planning
 

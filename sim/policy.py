@@ -43,7 +43,7 @@ class PotentialFieldPolicy:
 
     Under the map, a sonar guard (:class:`planner.SafetyGuard`, in the spirit
     of nav2's collision monitor) checks every command against the latest
-    scan's echo arcs and the mapped obstacles nearby, with the chassis
+    scan's echo arcs (the map's obstacles are the planner's), with the chassis
     footprint swept along the command for ``guard_horizon`` seconds. The path
     followed is set on ``env.unwrapped.planned_path`` for ``render()``.
 
@@ -188,9 +188,10 @@ class PotentialFieldPolicy:
     def guard_command(self, pose, v: float, omega: float) -> tuple[float, float] | None:
         """Return the sonar guard's replacement for ``(v, ω)``, or None when it stands.
 
-        The latest scan's echo arcs and the mapped obstacles within 1 m against
-        the chassis footprint (``World.robot_footprint``) swept along the
-        command (:meth:`planner.GoalNavigator.guard_command`).
+        The latest scan's echo arcs against the chassis footprint
+        (``World.robot_footprint``) swept along the command
+        (:meth:`planner.GoalNavigator.guard_command`); the map's obstacles are
+        the planner's to keep clear of.
         """
         if self.guard_margin is None or self.env.world is None:
             return None

@@ -542,6 +542,7 @@ def run_survey(
     settings: dict | None = None,
     desc: str = "survey",
     explore: bool | None = None,
+    guard_config=None,
 ) -> SurveyResult:
     """Drive the survey route, mapping live and recording every measurement.
 
@@ -557,6 +558,8 @@ def run_survey(
         Explore with the robot's own sensors and map (frontier exploration,
         :class:`planner.FrontierExplorer`) instead of following a route;
         default: as ``preset.survey`` says.
+    guard_config : planner.GuardConfig, optional
+        The exploring robot's safety guard (default: ``planner.GuardConfig()``).
     keep_frames : bool
         Keep the stereo images in the recording.
     progress : bool
@@ -600,7 +603,7 @@ def run_survey(
             spec, planner.ExploreConfig(robot_radius=full,
                                         tight_radius=tight + 0.5 * spec.resolution,
                                         min_frontier=float(y_max - y_min)),
-            world.robot_footprint)
+            world.robot_footprint, guard_config=guard_config)
         follower = None
         budget_s = explore_budget(spec, preset)
     speed_limits = (float(world.config.max_linear_speed), float(world.config.max_angular_speed))

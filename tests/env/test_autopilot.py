@@ -134,10 +134,14 @@ def test_guard_backs_off_when_turning_would_swing_the_front_into_an_echo():
     assert _guard(env, 0.0, 0.2) is None
 
 
-def test_guard_sees_mapped_obstacles_in_the_sonar_blind_zone():
-    # No echo at all (the only reading is far away), but the map has a cell
-    # 0.05 m ahead of the front face: the guard stops on the map alone.
+def test_guard_reads_the_sonar_not_the_map():
+    # No echo near (the only reading is far away), but the map has a cell
+    # 0.05 m ahead of the front face: like a collision monitor, the guard
+    # acts on the raw echoes; the mapped cell is the planner's to avoid.
     env = _GuardEnv([4.0], [math.pi], occupied=[(0.26, 0.0)])
+    assert _guard(env, 0.5, 0.0) is None
+    # The same map cell with a real echo at it: the guard stops.
+    env = _GuardEnv([0.06], [0.0], occupied=[(0.26, 0.0)])
     assert _guard(env, 0.5, 0.0) is not None
     assert _guard(env, 0.5, 0.0, guard_margin=None) is None  # switched off
 

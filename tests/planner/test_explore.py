@@ -142,3 +142,31 @@ def test_config_keywords_and_positions():
     # rather than landing in another field.
     with pytest.raises(TypeError):
         ExploreConfig(0.3, 0.2, 0.7, 0.4, 0.5, 10)
+
+
+def test_a_frontier_that_looking_cannot_resolve_is_visited_once_not_circled():
+    # A 6 m x 4 m room whose 1 m x 1 m patch in the middle the sensor can
+    # never reveal (a glass table, a hole in the floor map): its edge stays a
+    # frontier however close the robot comes. Once the robot has been there
+    # and looked, the explorer must move on and finish, not pick the next
+    # cell of the same edge for ever.
+    truth = np.zeros((40, 60), bool)
+    truth[[0, -1], :] = truth[:, [0, -1]] = True
+    spec = GridSpec((0.0, 0.0), RES, truth.shape)
+    dark = np.zeros_like(truth)
+    dark[15:25, 25:35] = True
+    grid = np.full(spec.shape, 0.5, np.float32)
+    seen = np.zeros(spec.shape, bool)
+    ex = FrontierExplorer(spec, ExploreConfig(robot_radius=0.25, tight_radius=0.2), BOX)
+    pose = np.array((0.55, 0.55, 0.0))
+    for step in range(3000):
+        ideal_sense(truth, spec, pose, grid, seen, reach=SENSE)
+        seen[dark], grid[dark] = False, 0.5
+        v, w = ex.command(pose, grid, ~seen, speed_limits=LIMITS)
+        if ex.done:
+            break
+        for _ in unicycle(pose, v, w, DT):
+            pass
+    assert ex.done, (step, ex.stats)
+    reach = reachable_component(free_for_robot(truth, spec, HALF_WIDTH), spec, (0.55, 0.55))
+    assert seen[reach & ~dark].mean() >= 0.99

@@ -130,8 +130,32 @@ def test_occupied_points_near_leaves_out_the_cells_under_the_chassis():
     assert occupied_points_near(grid * 0, spec, POSE, radius=1.0, threshold=0.65) is None
 
 
+def test_check_reads_the_map_only_within_its_zone():
+    # No echo near (one reading 4 m behind); a mapped cell 0.05 m ahead of the
+    # front face (x = 0.25), or one about 0.13 m ahead (x = 0.33).
+    spec = GridSpec((-2.0, -2.0), 0.02, (200, 200))
+    grid = np.zeros(spec.shape, np.float32)
+    scan = _scan([4.0], [math.pi])
+
+    def check(zone, cells):
+        g = grid.copy()
+        for x in cells:
+            g[spec.world_to_cell(x, 0.0)] = 1.0
+        return SafetyGuard(BOX, GuardConfig(map_zone=zone)).check(
+            POSE, 0.5, 0.0, speed_limits=LIMITS, scan=scan, grid=g, spec=spec)
+
+    assert check(None, [0.25]) is None  # the default reads the echoes only
+    assert check(0.1, [0.25]) is not None  # within the zone: it stops
+    # Beyond the zone the cell is left to the planner, though 0.5 m/s for
+    # 0.3 s (0.15 m) would drive the front face past it.
+    assert check(0.1, [0.33]) is None
+    assert check(0.2, [0.33]) is not None
+
+
 @pytest.mark.parametrize("bad", [dict(margin=-0.1), dict(horizon=0.0), dict(step=math.nan),
-                                 dict(creep_fraction=0.0), dict(min_turn_fraction=2.0)])
+                                 dict(creep_fraction=0.0), dict(min_turn_fraction=2.0),
+                                 dict(map_zone=-0.1), dict(map_zone=math.inf),
+                                 dict(map_zone=True)])
 def test_config_is_checked(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         GuardConfig(**bad)

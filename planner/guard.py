@@ -15,7 +15,8 @@ sweep vetoes the approach while the echo is still beyond the minimum range;
 what only the map knows is the planner's business (its inflation). With
 ``GuardConfig.map_zone`` the cells a map calls occupied within that distance
 of the chassis count too (:func:`occupied_points_near`, half a cell nearer
-than their centres), and without a scan the map within 1 m stands in for it. Pure numpy: it works on a real robot's scans.
+than their centres), and without a scan the map within 1 m stands in for it.
+Pure numpy: it works on a real robot's scans.
 """
 
 from __future__ import annotations

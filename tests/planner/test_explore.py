@@ -159,7 +159,7 @@ def test_a_frontier_that_looking_cannot_resolve_is_visited_once_not_circled():
     seen = np.zeros(spec.shape, bool)
     ex = FrontierExplorer(spec, ExploreConfig(robot_radius=0.25, tight_radius=0.2), BOX)
     pose = np.array((0.55, 0.55, 0.0))
-    for step in range(3000):
+    for _ in range(3000):
         ideal_sense(truth, spec, pose, grid, seen, reach=SENSE)
         seen[dark], grid[dark] = False, 0.5
         v, w = ex.command(pose, grid, ~seen, speed_limits=LIMITS)
@@ -167,6 +167,6 @@ def test_a_frontier_that_looking_cannot_resolve_is_visited_once_not_circled():
             break
         for _ in unicycle(pose, v, w, DT):
             pass
-    assert ex.done, (step, ex.stats)
+    assert ex.done, ex.stats
     reach = reachable_component(free_for_robot(truth, spec, HALF_WIDTH), spec, (0.55, 0.55))
     assert seen[reach & ~dark].mean() >= 0.99

@@ -108,12 +108,15 @@ def echo_arc_points(scan: SonarScan | None) -> np.ndarray | None:
     """World (x, y) of a scan's echoes, :data:`ARC_SAMPLES` points across each cone's arc.
 
     An echo lies somewhere on its cone's arc at the measured range, so the
-    whole arc counts. None when the scan has no echo.
+    whole arc counts. Echoes nearer than the ring's minimum range count too:
+    the map must not trust their range, but for a guard they say that
+    something is at the chassis, which is when a turn in place would swing a
+    corner into it. None when the scan has no echo.
     """
     if scan is None:
         return None
     r = np.asarray(scan.ranges, dtype=np.float64)
-    ok = ~np.asarray(scan.no_echo, bool) & np.isfinite(r) & (r >= scan.min_range)
+    ok = ~np.asarray(scan.no_echo, bool) & np.isfinite(r) & (r >= 0.0)
     if not ok.any():
         return None
     poses = np.asarray(scan.poses, dtype=np.float64)[ok]

@@ -147,13 +147,13 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="sonar inverse model: paper (eqs. (1)-(3), corrected) or calibrated "
                         "(P(occupied | range, bearing, offset) measured by sonarsift "
                         "calibrate; the table ships with the package) (default: the "
-                        "preset's, paper; docs/model.md)")
+                        "preset's, calibrated; docs/model.md)")
     p.add_argument("--sift-model", choices=("paper", "calibrated"), default=None,
                    help="SIFT landmark inverse model: paper (assumed footprint and free-ray "
                         "weights) or calibrated (P(occupied | range, Mahalanobis distance, "
                         "support) and P(occupied | range, distance before the landmark) "
                         "measured by sonarsift calibrate; the table ships with the package) "
-                        "(default: the preset's, paper; docs/model.md)")
+                        "(default: the preset's, calibrated; docs/model.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:

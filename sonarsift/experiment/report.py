@@ -170,12 +170,14 @@ def reproduce_report(metrics: dict, figures: dict[str, str], captions: dict[str,
     if paper:
         run = metrics.get("run", {})
         model = "run"
+        fz = run.get("fusion") or {}
         lines += ["", "## The paper's inverse models, side by side", "",
-                  "The same survey mapped again with the paper's inverse models (sonar eqs. "
-                  "(1)-(3), corrected; the SIFT evidence as the paper's pipeline) instead of the "
-                  f"run's (sonar `{run.get('sonar_model')}`, SIFT `{run.get('sift_model')}`), "
-                  "same fusion rules; Brier / AUC over each map's observed cells and over the "
-                  "visible cells.", ""]
+                  "The same survey mapped again with the paper's pipeline (sonar eqs. "
+                  "(1)-(3), corrected; the SIFT evidence as the paper assumes it; the T_o rule "
+                  "for Bayes and Dempster's rule) instead of the run's (sonar "
+                  f"`{run.get('sonar_model')}`, SIFT `{run.get('sift_model')}`, Bayes "
+                  f"`{fz.get('bayes', '?')}`, DS `{fz.get('ds', '?')}`); Brier / AUC over each "
+                  "map's observed cells and over the visible cells.", ""]
         rows = []
         for k, v in maps.items():
             pv, pvis = paper["maps"].get(k, {}), paper["maps_visible"].get(k, {})

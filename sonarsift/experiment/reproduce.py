@@ -55,28 +55,36 @@ def paper_claims(mapper, maps: dict, scores: dict, truth: np.ndarray) -> tuple[d
     return claims, common
 
 
-def paper_model_scores(survey, pre, masks: dict, footprint) -> dict | None:
-    """Map the same survey with the paper's inverse models and score both protocols.
+#: The paper's pipeline: its inverse models and its fusion rules.
+PAPER_PIPELINE = {"sonar_inverse": "paper", "sift_inverse": "paper", "bayes_fusion": "t_o",
+                  "ds_fusion": "dempster"}
 
-    None when the run already used them. The recording is replayed
+
+def paper_model_scores(survey, pre, masks: dict, footprint) -> dict | None:
+    """Map the same survey with the paper's pipeline and score both protocols.
+
+    None when the run already used it. The recording is replayed
     (``fusion.replay``: bit-identical to live mapping) with the paper's sonar
-    and SIFT models and the run's fusion rules, so the two columns differ only
-    in the inverse models.
+    and SIFT models and its fusion rules (T_o for Bayes, at the run's T_o, and
+    Dempster's rule), so the paper's own figures and claims stay reported
+    beside the run's.
     """
     from .. import fusion
 
-    if pre.sonar_inverse == "paper" and pre.sift_inverse == "paper":
+    if all(getattr(pre, k) == v for k, v in PAPER_PIPELINE.items()):
         return None
     mapper = survey.mapper
+    rules = fusion.FusionConfig(bayes="t_o", ds="dempster", t_o=pre.t_o)
     paper = fusion.replay(survey.recording, survey.spec, footprint=footprint,
                           sonar_model=fusion.SonarModel(no_echo=pre.no_echo, inverse="paper"),
                           sift_model=fusion.SiftModel(inverse="paper"),
-                          stereo_config=mapper.stereo_config, fusion=mapper.fusion)
+                          stereo_config=mapper.stereo_config, fusion=rules)
     truth = np.asarray(survey.truth, dtype=bool)
     maps = paper.maps()
     scores = fusion.score_mapper(paper, truth, maps=maps)
     claims, common = paper_claims(paper, maps, scores, truth)
-    return {"sonar_model": "paper", "sift_model": "paper", "maps": scores,
+    return {"sonar_model": "paper", "sift_model": "paper", "bayes_fusion": "t_o",
+            "ds_fusion": "dempster", "maps": scores,
             "maps_visible": fusion.score_mapper(paper, truth, maps=maps, cells=masks),
             "claims": claims, "brier_on_sonar_cells": common}
 

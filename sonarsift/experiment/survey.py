@@ -125,7 +125,8 @@ class Preset:
         How the survey drives (:data:`SURVEY_MODES`).
     bayes_fusion : {"t_o", "logodds", "weighted_logodds"}
         Rule that fuses the Bayes sonar and SIFT grids
-        (``fusion.FusionConfig.bayes``); default the paper's T_o rule.
+        (``fusion.FusionConfig.bayes``); default "logodds" (Bayes' rule for
+        independent sensors); "t_o" is the paper's.
     ds_fusion : {"dempster", "discounted"}
         Rule that fuses the DS grids (``fusion.FusionConfig.ds``); default
         Dempster's rule.
@@ -135,15 +136,14 @@ class Preset:
         Reliability factors (sonar, SIFT) in [0, 1] of the rules
         "weighted_logodds" and "discounted". An exploring survey steers by
         the fused DS map, so there the DS rule also changes the drive.
-    sonar_inverse : {"paper", "calibrated"}
-        The sonar inverse model (``fusion.SonarModel.inverse``): the paper's
-        equations, or the measured table that ships with the package
-        (``sonarsift calibrate``, docs/model.md).
-    sift_inverse : {"paper", "calibrated"}
+    sonar_inverse : {"calibrated", "paper"}
+        The sonar inverse model (``fusion.SonarModel.inverse``): the measured
+        table that ships with the package (the default; ``sonarsift
+        calibrate``, docs/model.md), or the paper's equations.
+    sift_inverse : {"calibrated", "paper"}
         The SIFT landmark inverse model (``fusion.SiftModel.inverse``): the
-        assumed footprint and free-ray weights of ``fusion.StereoConfig``,
-        or the measured table that ships with the package (``sonarsift
-        calibrate``, docs/model.md).
+        measured table that ships with the package (the default), or the
+        assumed footprint and free-ray weights of ``fusion.StereoConfig``.
     """
 
     name: str
@@ -160,12 +160,12 @@ class Preset:
     plan_robot_radius: float | None = None
     no_echo: str = "skip"
     survey: str = "auto"
-    bayes_fusion: str = "t_o"
+    bayes_fusion: str = "logodds"
     ds_fusion: str = "dempster"
     t_o: float = 0.9
     reliability: tuple[float, float] = (1.0, 1.0)
-    sonar_inverse: str = "paper"
-    sift_inverse: str = "paper"
+    sonar_inverse: str = "calibrated"
+    sift_inverse: str = "calibrated"
 
     def __post_init__(self) -> None:
         from ..fusion.sonar import INVERSE_MODELS

@@ -153,10 +153,18 @@ def run_task(task: dict) -> dict:
 
 
 #: A task's model and fusion settings (``task["fusion"]``: the preset's fields)
-#: where a task or manifest names none of them: the presets' defaults.
+#: where a task or manifest names none of them. Every task written now names
+#: them all; one that does not predates them and ran the paper's pipeline
+#: (its inverse models and T_o rule), whatever the presets' defaults are now.
 TASK_DEFAULTS = {"bayes_fusion": "t_o", "ds_fusion": "dempster", "t_o": 0.9,
                  "reliability": [1.0, 1.0], "sonar_inverse": "paper",
                  "sift_inverse": "paper"}
+
+
+def task_fusion(pre) -> dict:
+    """Return the model and fusion settings a task records: every key of :data:`TASK_DEFAULTS`."""
+    return {k: (list(getattr(pre, k)) if isinstance(getattr(pre, k), tuple) else getattr(pre, k))
+            for k in TASK_DEFAULTS}
 
 
 def _task_fusion(task: dict) -> dict:
@@ -557,9 +565,7 @@ def bench(
     settings = _settings(pre, family)
     _open_results(out, settings)
     done = _load_done(out, settings["preset"])
-    fusion = {"bayes_fusion": pre.bayes_fusion, "ds_fusion": pre.ds_fusion, "t_o": pre.t_o,
-              "reliability": list(pre.reliability), "sonar_inverse": pre.sonar_inverse,
-              "sift_inverse": pre.sift_inverse}
+    fusion = task_fusion(pre)
     all_tasks = [{"scene": i, "seed": j, "preset": pre.name, "no_echo": pre.no_echo,
                   "survey": pre.survey, "family": family, "fusion": fusion}
                  for i in range(scenes) for j in range(seeds)]

@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from sonarsift import fusion
 from sonarsift.experiment.record import mapper_kwargs_from_settings, spec_from_settings
 from sonarsift.experiment.survey import METHODS, SENSORS, get_preset
-from sonarsift.experiment.sweep import BENCH_VERSION, METRICS, summarize
+from sonarsift.experiment.sweep import BENCH_VERSION, METRICS, summarize, task_fusion
 from sonarsift.fusion import types as fusion_types
 
 SPEC = {"origin": [-2.0, -2.0], "resolution": 0.1, "shape": [50, 60]}
@@ -278,7 +278,8 @@ def _task(scene, seed, preset="tiny"):
             rows.append(row)
     return {"version": BENCH_VERSION,
             "task": {"scene": scene, "seed": seed, "preset": preset,
-                     "no_echo": get_preset(preset).no_echo},
+                     "no_echo": get_preset(preset).no_echo,
+                     "fusion": task_fusion(get_preset(preset))},
             "rows": rows, "info": {"n_scans": 10 + scene}}
 
 

@@ -80,16 +80,28 @@ def test_saved_maps_and_nav2_match_the_metrics(fast_run):
 
 
 def test_ds_fused_map_beats_sonar_only_on_brier(fast_run):
-    # The paper's claim, with the paper's models (the preset's default).
+    # The paper's claim, with the paper's pipeline (reported beside the
+    # presets' calibrated models).
     _, m = fast_run
-    assert m["run"]["sonar_model"] == "paper"
+    assert m["run"]["sonar_model"] == "calibrated"
+    paper = m["paper_model"]
+    assert (paper["sonar_model"], paper["sift_model"], paper["bayes_fusion"]) == (
+        "paper", "paper", "t_o")
+    assert paper["maps"]["ds_fused"]["brier"] < paper["maps"]["ds_sonar"]["brier"]
+
+
+def test_a_paper_pipeline_run_reports_nothing_beside_it(cli, tmp_path):
+    rc, _, err = cli("reproduce", "--preset", "tiny", "--sonar-model", "paper",
+                     "--sift-model", "paper", "--bayes-fusion", "t_o", "--out", str(tmp_path))
+    assert rc == 0, err
+    m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["paper_model"] is None
-    assert m["maps"]["ds_fused"]["brier"] < m["maps"]["ds_sonar"]["brier"]
+    assert "side by side" not in (tmp_path / "report.md").read_text()
 
 
 def test_a_calibrated_run_reports_the_paper_models_beside_it(cli, tmp_path):
     rc, _, err = cli("reproduce", "--preset", "tiny", "--sonar-model", "calibrated",
-                     "--out", str(tmp_path))
+                     "--sift-model", "paper", "--bayes-fusion", "t_o", "--out", str(tmp_path))
     assert rc == 0, err
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["run"]["sonar_model"] == "calibrated"
@@ -111,7 +123,8 @@ def test_a_calibrated_run_reports_the_paper_models_beside_it(cli, tmp_path):
     "seed 0; `sonarsift reproduce` prints both in report.md)"))
 def test_bayes_fused_map_beats_sonar_only_on_brier(fast_run):
     _, m = fast_run
-    assert m["maps"]["bayes_fused"]["brier"] < m["maps"]["bayes_sonar"]["brier"]
+    paper = m["paper_model"]["maps"]
+    assert paper["bayes_fused"]["brier"] < paper["bayes_sonar"]["brier"]
 
 
 def test_unknown_scene_is_one_line_error_and_nothing_lost(cli, fast_run):

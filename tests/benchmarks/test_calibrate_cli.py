@@ -100,17 +100,33 @@ def test_the_shipped_table_is_valid_and_says_where_it_came_from():
     assert json.loads(json.dumps(table.to_dict()))["version"] == 1
 
 
-def test_a_task_without_model_settings_means_the_presets_defaults():
-    # A task file written without some of these keys is read as run with the
-    # preset's defaults; the two lists must not drift apart.
+def test_a_task_without_model_settings_means_the_paper_pipeline():
+    # A task file written without some of these keys predates them and ran
+    # the paper's pipeline; every key must be a preset field, and the preset
+    # with the paper pipeline's settings must hold exactly these values.
     import dataclasses
 
     from sonarsift.experiment import sweep
+    from sonarsift.experiment.reproduce import PAPER_PIPELINE
     from sonarsift.experiment.survey import Preset
 
-    defaults = Preset("x")
-    for key, value in sweep.TASK_DEFAULTS.items():
-        have = getattr(defaults, key)
-        assert (list(have) if isinstance(have, tuple) else have) == value, key
     fields = {f.name for f in dataclasses.fields(Preset)}
-    assert {"sonar_inverse", "sift_inverse"} <= fields
+    assert set(sweep.TASK_DEFAULTS) <= fields
+    paper = Preset("x", **PAPER_PIPELINE)
+    for key, value in sweep.TASK_DEFAULTS.items():
+        have = getattr(paper, key)
+        assert (list(have) if isinstance(have, tuple) else have) == value, key
+
+
+def test_a_new_task_names_every_model_setting():
+    # So the fallback above never decides what a task written now ran with.
+    from sonarsift.experiment import sweep
+    from sonarsift.experiment.survey import get_preset
+
+    for pre in (get_preset("tiny"), get_preset("fast", sonar_model="paper",
+                                               bayes_fusion="t_o")):
+        got = sweep.task_fusion(pre)
+        assert set(got) == set(sweep.TASK_DEFAULTS)
+        assert got["sonar_inverse"] == pre.sonar_inverse
+        assert got["bayes_fusion"] == pre.bayes_fusion
+        assert got["reliability"] == list(pre.reliability)

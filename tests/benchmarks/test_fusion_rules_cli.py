@@ -16,8 +16,9 @@ import pytest
 from _bench_helpers import needs_world, snapshot
 
 from sonarsift import fusion
+from sonarsift.experiment.reproduce import PAPER_PIPELINE
 from sonarsift.experiment.survey import METHODS, SENSORS, get_preset
-from sonarsift.experiment.sweep import BENCH_VERSION, METRICS
+from sonarsift.experiment.sweep import BENCH_VERSION, METRICS, task_fusion
 
 
 def _one_usage_error(rc, err, *needles):
@@ -201,8 +202,9 @@ def _folder(tmp_path, name, preset, *, old=False, fusion_of_task=None, n=3):
     d = tmp_path / name
     (d / "tasks").mkdir(parents=True)
     pdict = dataclasses.asdict(preset)
-    if old:  # as written before presets had fusion settings
-        for k in ("bayes_fusion", "ds_fusion", "t_o", "reliability"):
+    if old:  # as written before presets had fusion and model settings
+        for k in ("bayes_fusion", "ds_fusion", "t_o", "reliability", "sonar_inverse",
+                  "sift_inverse"):
             del pdict[k]
     (d / "manifest.json").write_text(json.dumps(
         {"format": "sonarsift-bench", "version": BENCH_VERSION,
@@ -220,9 +222,7 @@ def _folder(tmp_path, name, preset, *, old=False, fusion_of_task=None, n=3):
         task = {"scene": i, "seed": 0, "preset": preset.name, "no_echo": preset.no_echo}
         info = {"n_scans": 10}
         if not old:
-            task["fusion"] = fusion_of_task or {
-                "bayes_fusion": preset.bayes_fusion, "ds_fusion": preset.ds_fusion,
-                "t_o": preset.t_o, "reliability": list(preset.reliability)}
+            task["fusion"] = {**task_fusion(preset), **(fusion_of_task or {})}
             info["fusion_rules"] = _rule_scores(i)
         (d / "tasks" / f"scene{i:03d}_seed000.json").write_text(json.dumps(
             {"version": BENCH_VERSION, "task": task, "rows": rows, "info": info}))
@@ -272,8 +272,16 @@ def test_bench_summarises_every_rule_against_the_papers(cli, tmp_path, no_worker
 
 
 def test_bench_resumes_a_folder_from_before_the_fusion_settings(cli, tmp_path, no_workers):
-    d = _folder(tmp_path, "old", get_preset("tiny"), old=True)
-    rc, out, err = _bench(cli, d)
+    # Such a folder ran the paper's pipeline: resumed with it, it is taken as
+    # it is; with the presets' defaults now (measured models, log-odds) it is
+    # refused, naming what differs.
+    d = _folder(tmp_path, "old", dataclasses.replace(get_preset("tiny"), **PAPER_PIPELINE), old=True)
+    before = snapshot(d)
+    rc, _, err = _bench(cli, d)
+    _one_run_error(rc, err, "other settings", "bayes_fusion")
+    assert snapshot(d) == before
+    rc, out, err = _bench(cli, d, "--sonar-model", "paper", "--sift-model", "paper",
+                          "--bayes-fusion", "t_o")
     assert rc == 0, err
     assert "0 tasks run, 3 already done" in out
     summary = json.loads((d / "summary.json").read_text())
@@ -282,7 +290,8 @@ def test_bench_resumes_a_folder_from_before_the_fusion_settings(cli, tmp_path, n
     assert all(r["n"] == 0 and r["mean"] is None for r in summary["fusion_rules"])
     # Other rules than the ones it was run with: refused, nothing changed.
     before = snapshot(d)
-    rc, _, err = _bench(cli, d, "--bayes-fusion", "logodds")
+    rc, _, err = _bench(cli, d, "--sonar-model", "paper", "--sift-model", "paper",
+                        "--bayes-fusion", "logodds")
     _one_run_error(rc, err, "other settings", "bayes_fusion")
     assert snapshot(d) == before
 
@@ -312,7 +321,7 @@ def test_bench_refuses_a_task_of_other_rules_or_with_bad_rule_scores(cli, tmp_pa
 
 
 def test_compare_names_the_rules_that_differ(cli, tmp_path):
-    base = _folder(tmp_path, "paper", get_preset("tiny"))
+    base = _folder(tmp_path, "paper", get_preset("tiny", bayes_fusion="t_o"))
     new = _folder(tmp_path, "rules", RULES)
     rc, out, err = cli("compare", str(base), str(new))
     assert rc == 0, err  # the rows are the same here: nothing got worse

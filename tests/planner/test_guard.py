@@ -130,6 +130,17 @@ def test_occupied_points_near_leaves_out_the_cells_under_the_chassis():
     assert occupied_points_near(grid * 0, spec, POSE, radius=1.0, threshold=0.65) is None
 
 
+def test_an_echo_inside_the_blind_zone_still_stops_the_robot():
+    # 0.05 m ahead of the front face, under the ring's 0.1 m minimum range: the
+    # map must not trust it, but driving on would hit it.
+    scan = SonarScan(ranges=np.array([0.05]), poses=np.array([[0.2, 0.0, 0.0]]),
+                     aperture=NARROW, min_range=0.1, max_range=5.0,
+                     no_echo=np.zeros(1, bool), time=0.0)
+    pts = echo_arc_points(scan)
+    np.testing.assert_allclose(pts[:, 0], 0.25, atol=1e-4)
+    assert SafetyGuard(BOX).check(POSE, 0.3, 0.0, speed_limits=LIMITS, scan=scan) is not None
+
+
 def test_check_reads_the_map_only_within_its_zone():
     # No echo near (one reading 4 m behind); a mapped cell 0.05 m ahead of the
     # front face (x = 0.25), or one about 0.13 m ahead (x = 0.33).

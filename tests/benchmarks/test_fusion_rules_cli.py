@@ -275,7 +275,8 @@ def test_bench_resumes_a_folder_from_before_the_fusion_settings(cli, tmp_path, n
     # Such a folder ran the paper's pipeline: resumed with it, it is taken as
     # it is; with the presets' defaults now (measured models, log-odds) it is
     # refused, naming what differs.
-    d = _folder(tmp_path, "old", dataclasses.replace(get_preset("tiny"), **PAPER_PIPELINE), old=True)
+    paper = dataclasses.replace(get_preset("tiny"), **PAPER_PIPELINE)
+    d = _folder(tmp_path, "old", paper, old=True)
     before = snapshot(d)
     rc, _, err = _bench(cli, d)
     _one_run_error(rc, err, "other settings", "bayes_fusion")

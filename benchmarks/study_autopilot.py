@@ -2,7 +2,7 @@
 
 Runs ``sim.PotentialFieldPolicy`` on ``sonarsift/OfficeNav-v0`` tasks drawn by
 ``reset(seed=k)``, k = 0 … n−1 (SIFT on, stereo every 3 steps, at most 500
-steps), on the office or scene families (``--scenes office corridor maze``),
+steps, the ids' episode length, unless ``--max-steps``), on the office or scene families (``--scenes office corridor maze``),
 for both fusion methods, with the full policy and with one part taken
 out at a time:
 
@@ -18,7 +18,8 @@ Each row: variant, fusion method, reached / collided / timed out, and the
 seeds that did not reach the goal.
 
 Run ``python -m sonarsift.benchmarks.study_autopilot`` (minutes per variant on 2 cores
-with 30 tasks; ``--variants full no_guard``, ``--tasks 10``, ``--guard-margin 0.05``).
+with 30 tasks; ``--variants full no_guard``, ``--tasks 10``, ``--guard-margin 0.05``,
+``--max-steps 2000``).
 """
 
 from __future__ import annotations
@@ -43,11 +44,12 @@ def _episode(job: tuple) -> tuple:
 
     from .. import sim
 
-    variant, fusion, scene, seed, margin, use_sift = job
+    variant, fusion, scene, seed, margin, use_sift, max_steps = job
     kwargs = {} if margin is None else {"guard_margin": margin}
     kwargs.update(VARIANT_SWITCHES[variant])
+    limit = {} if max_steps is None else {"max_episode_steps": max_steps}
     env = gym.make("sonarsift/OfficeNav-v0", scene=scene, fusion=fusion, use_sift=use_sift,
-                   stereo_every=3)
+                   stereo_every=3, **limit)
     try:
         policy = sim.PotentialFieldPolicy(env, **kwargs)
         obs, info = env.reset(seed=seed)
@@ -62,15 +64,16 @@ def _episode(job: tuple) -> tuple:
 
 def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
         guard_margin: float | None = None, scenes=("office",),
-        use_sift: bool = True) -> list[dict]:
+        use_sift: bool = True, max_steps: int | None = None) -> list[dict]:
     """One row per (variant, fusion method); see the module docstring.
 
     ``guard_margin`` overrides the policy's default margin (not for ``no_guard``);
     ``scenes`` are env scenes (``office`` or scene families: a new layout per
-    task), ``tasks`` tasks each.
+    task), ``tasks`` tasks each; ``max_steps`` overrides the ids' episode
+    length (to tell a slow drive from a stuck one).
     """
-    jobs = [(v, f, sc, k, guard_margin, use_sift) for v in variants for f in ("bayes", "ds")
-            for sc in scenes for k in range(tasks)]
+    jobs = [(v, f, sc, k, guard_margin, use_sift, max_steps) for v in variants
+            for f in ("bayes", "ds") for sc in scenes for k in range(tasks)]
     # Workers are started fresh (forkserver): a fork after rendering would
     # inherit GL state.
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"),
@@ -99,9 +102,12 @@ if __name__ == "__main__":
     ap.add_argument("--scenes", nargs="+", default=["office"],
                     help="env scenes: office and/or scene families (default: office)")
     ap.add_argument("--no-sift", action="store_true", help="sonar only (no stereo)")
+    ap.add_argument("--max-steps", type=int, default=None,
+                    help="episode length in steps (default: the ids' registered length)")
     a = ap.parse_args()
     print(f"{'variant':<12} {'fusion':<6} {'reached':>8} {'collided':>9} {'timed out':>10}  "
           "failed seeds")
-    for r in run(a.variants, a.tasks, a.workers, a.guard_margin, a.scenes, not a.no_sift):
+    for r in run(a.variants, a.tasks, a.workers, a.guard_margin, a.scenes, not a.no_sift,
+                 a.max_steps):
         print(f"{r['variant']:<12} {r['fusion']:<6} {r['reached']:>5}/{r['tasks']:<2} "
               f"{r['collided']:>9} {r['timed_out']:>10}  {r['failed_seeds']}")

@@ -159,7 +159,6 @@ def occupied_points_near(grid: np.ndarray, spec: GridSpec, pose, *, radius: floa
     return pts if len(pts) else None
 
 
-
 class SafetyGuard:
     """Veto commands whose swept footprint would come within ``margin`` of an obstacle.
 

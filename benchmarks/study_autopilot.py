@@ -3,8 +3,8 @@
 Runs ``sim.PotentialFieldPolicy`` on ``sonarsift/OfficeNav-v0`` tasks drawn by
 ``reset(seed=k)``, k = 0 … n−1 (SIFT on, stereo every 3 steps, at most 500
 steps, the ids' episode length, unless ``--max-steps``), on the office or
-scene families (``--scenes office corridor maze``), for both fusion methods, with the full policy and with one part taken
-out at a time:
+scene families (``--scenes office corridor maze``), for both fusion methods,
+with the full policy and with one part taken out at a time:
 
 * ``full``: the default policy;
 * ``no_guard``: ``guard_margin=None`` (no sonar guard);

@@ -60,10 +60,12 @@ class GuardConfig:
         Also keep the chassis off the map's occupied cells at most this far
         (m) from it; None: the echoes alone. Map cells next to the chassis are
         mostly the blur of wide cones (a doorway's jambs smeared across it),
-        which vetoes every way through: on surveys over the scene families
-        (``python -m sonarsift.benchmarks.study_guard``) the map zone
-        multiplied the vetoes and halved the coverage of some scenes without
-        removing a collision.
+        which vetoes every way through. ``python -m
+        sonarsift.benchmarks.study_guard`` compares the echoes alone with the
+        map in the sonar's blind zone on exploring surveys of the scene
+        families (coverage, collisions, vetoes); on its default sweep the map
+        zone vetoed about three times as often and explored fewer surveys
+        fully, which is why it is off.
     """
 
     margin: float = 0.03

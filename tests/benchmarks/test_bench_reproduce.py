@@ -120,7 +120,8 @@ def test_a_calibrated_run_reports_the_paper_models_beside_it(cli, tmp_path):
     "measured, not loosened: the paper's Bayes rule (eqs. 4-5, rule 1; T_o = 0.9) sets P = 1 "
     "wherever either grid passes T_o and stretches [1/2, T_o] towards 1, so the fused Bayes map "
     "is over-confident and scores a worse Brier than sonar alone on the office (fast preset, "
-    "seed 0; `sonarsift reproduce` prints both in report.md)"))
+    "seed 0, the paper's pipeline replayed beside the default run; `sonarsift reproduce` "
+    "prints both in report.md)"))
 def test_bayes_fused_map_beats_sonar_only_on_brier(fast_run):
     _, m = fast_run
     paper = m["paper_model"]["maps"]

@@ -74,7 +74,8 @@ def paper_model_scores(survey, pre, masks: dict, footprint) -> dict | None:
     if all(getattr(pre, k) == v for k, v in PAPER_PIPELINE.items()):
         return None
     mapper = survey.mapper
-    rules = fusion.FusionConfig(bayes="t_o", ds="dempster", t_o=pre.t_o)
+    rules = fusion.FusionConfig(bayes=PAPER_PIPELINE["bayes_fusion"],
+                                ds=PAPER_PIPELINE["ds_fusion"], t_o=pre.t_o)
     paper = fusion.replay(survey.recording, survey.spec, footprint=footprint,
                           sonar_model=fusion.SonarModel(no_echo=pre.no_echo, inverse="paper"),
                           sift_model=fusion.SiftModel(inverse="paper"),
@@ -83,8 +84,8 @@ def paper_model_scores(survey, pre, masks: dict, footprint) -> dict | None:
     maps = paper.maps()
     scores = fusion.score_mapper(paper, truth, maps=maps)
     claims, common = paper_claims(paper, maps, scores, truth)
-    return {"sonar_model": "paper", "sift_model": "paper", "bayes_fusion": "t_o",
-            "ds_fusion": "dempster", "maps": scores,
+    return {"sonar_model": "paper", "sift_model": "paper",
+            "bayes_fusion": rules.bayes, "ds_fusion": rules.ds, "maps": scores,
             "maps_visible": fusion.score_mapper(paper, truth, maps=maps, cells=masks),
             "claims": claims, "brier_on_sonar_cells": common}
 

@@ -293,17 +293,6 @@ def _results(tmp_path, n_scenes=2):
     return d
 
 
-class _NoPool:
-    def __init__(self, *args, **kwargs):
-        raise AssertionError("bench started workers for a folder it should have refused")
-
-
-@pytest.fixture
-def no_workers(monkeypatch):
-    """Fail the test if bench starts a process pool (it must refuse before any work)."""
-    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", _NoPool)
-
-
 def _bench(cli, d, scenes=2):
     return cli("bench", "--scenes", str(scenes), "--seeds", "1", "--preset", "tiny",
                "--out", str(d))

@@ -7,7 +7,6 @@ that rule's formula; a bench folder whose tasks hold chosen per-rule scores
 has a summary that can be computed by hand.
 """
 
-import concurrent.futures
 import dataclasses
 import json
 
@@ -174,16 +173,6 @@ def test_reproduce_records_the_rules_and_scores_every_rule(cli, tmp_path):
 
 
 # --- bench: hand-made results folders ----------------------------------------------
-
-
-class _NoPool:
-    def __init__(self, *args, **kwargs):
-        raise AssertionError("bench started workers for a folder it should only resume")
-
-
-@pytest.fixture
-def no_workers(monkeypatch):
-    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", _NoPool)
 
 
 #: Bayes Brier per task and rule, DS likewise: task i has these plus 0.01 i.

@@ -20,7 +20,7 @@ from .freespace import (
     nearest_reachable,
     reachable_component,
 )
-from .grid import astar, astar_length, navigation_function, path_length
+from .grid import astar, astar_length, crossing_distance, navigation_function, path_length
 from .guard import (
     GuardConfig,
     SafetyGuard,
@@ -52,6 +52,7 @@ __all__ = [
     "clearance",
     "clearance_grid",
     "coverage_waypoints",
+    "crossing_distance",
     "densify",
     "draw_goal",
     "draw_start",

@@ -18,12 +18,13 @@ import math
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from ..fusion.sonar import cached_njit
 from ..fusion.types import GridSpec
 from .field import FieldConfig, PotentialField, check_point
 
-__all__ = ["astar", "astar_length", "grid_graph", "navigation_function"]
+__all__ = ["astar", "astar_length", "crossing_distance", "grid_graph", "navigation_function"]
 
 _SQRT2 = math.sqrt(2.0)
 _MOVES = (
@@ -67,6 +68,55 @@ def grid_graph(free: np.ndarray, resolution: float = 1.0) -> csr_matrix:
     c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
     d = np.concatenate(wts) if wts else np.zeros(0)
     return coo_matrix((d, (r, c)), shape=(h * w, h * w)).tocsr()
+
+
+def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell: tuple[int, int]) -> np.ndarray:
+    """Geodesic distance (m) to ``goal_cell`` where each cell's ``cost`` multiplies its steps.
+
+    Every cell is passable: a move between 8-neighbours u and v costs its
+    length (``res`` or ``res·√2``) times the mean of ``cost[u]`` and
+    ``cost[v]``. With cost 1 on free cells and more on mapped obstacles, this
+    is the distance to the goal when a map's obstacles may be wrong, each at
+    a price: the cheapest way through a map that shuts the goal off crosses
+    where its evidence is weakest (``GoalNavigator``'s frontier fallback).
+    Equal to :func:`navigation_function` on the cells of cost 1 where no
+    shorter route through costlier cells exists (tested).
+
+    Parameters
+    ----------
+    cost : (H, W) array_like
+        Cost factor of each cell, finite and ≥ 1.
+    spec : fusion.GridSpec
+        Its grid; ``spec.shape`` must equal ``cost.shape``.
+    goal_cell : (row, col)
+        The source, inside the grid.
+
+    Returns
+    -------
+    (H, W) float64
+    """
+    cost = np.asarray(cost, dtype=np.float64)
+    if cost.shape != tuple(spec.shape):
+        raise ValueError(f"cost has shape {cost.shape}, spec.shape is {spec.shape}")
+    if not (np.all(np.isfinite(cost)) and np.all(cost >= 1.0)):
+        raise ValueError("cost must be finite and >= 1 everywhere")
+    h, w = cost.shape
+    gr, gc = (int(v) for v in goal_cell)
+    if not (0 <= gr < h and 0 <= gc < w):
+        raise ValueError(f"goal_cell {goal_cell} is outside the {h}x{w} grid")
+    ids = np.arange(h * w).reshape(h, w)
+    rows, cols, wts = [], [], []
+    for dr, dc, step in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, _SQRT2), (1, -1, _SQRT2)):
+        r1, c0, c1 = h - dr, max(0, -dc), w - max(0, dc)
+        u = ids[0:r1, c0:c1].ravel()
+        v = ids[dr:r1 + dr, c0 + dc:c1 + dc].ravel()
+        wt = step * spec.resolution * 0.5 * (cost.flat[u] + cost.flat[v])
+        rows += [u, v]
+        cols += [v, u]
+        wts += [wt, wt]
+    graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(h * w, h * w)).tocsr()
+    return dijkstra(graph, indices=gr * w + gc).reshape(h, w)
 
 
 @cached_njit

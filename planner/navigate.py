@@ -13,13 +13,17 @@ never go on for ever). Each plan tries in turn:
 2. ``"astar_tight"``: A* at the tight inflation (sonar blur narrows every
    doorway by about a cone's width);
 3. ``"frontier"``: when the goal is cut off on the current map, the map is
-   wrong or incomplete somewhere between: drive to the reachable frontier
-   (known-free cell next to an unknown one) that best reduces the distance to
-   the goal, i.e. minimises the distance driven to it plus its straight-line
-   distance to the goal; failing that, to the reachable cell nearest to such
-   a frontier, to look again from close up. Frontiers given up on are
-   blacklisted (a bounded number of times), so a dead end is left rather
-   than revisited;
+   wrong or incomplete somewhere between. Distances to the goal are then
+   measured through the map's obstacles, each cell at a price that grows
+   with its evidence (``crossing_cost``), so the cheapest way crosses where
+   a barrier is least certain, not where the goal is nearest in a straight
+   line (often behind a solid wall). Drive to the reachable cell nearest the
+   goal that way while it brings the goal nearer; else to the reachable
+   frontier (known-free cell next to an unknown one) that minimises the
+   distance driven to it plus its distance to the goal; failing that, to the
+   reachable cell nearest to such a frontier, to look again from close up.
+   Frontiers given up on are blacklisted (a bounded number of times), so a
+   dead end is left rather than revisited;
 4. ``"none"``: turn in place, sweeping the sonar, and plan again next step.
 
 Before planning, the robot's own footprint and the goal's disc are marked
@@ -48,12 +52,11 @@ from .explore import (
     approach_cell,
     frontier_clusters,
     frontier_mask,
-    reachable_cells,
 )
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, clearance_grid
-from .grid import astar, navigation_function
+from .grid import astar, crossing_distance, navigation_function
 from .guard import GuardConfig, SafetyGuard
 
 __all__ = ["FALLBACKS", "GoalNavigator", "NavigatorConfig"]
@@ -85,6 +88,15 @@ class NavigatorConfig(TargetRules):
         Mark the robot's footprint and the goal's disc free before planning.
     near : float, default 0.3
         A frontier target closer than this (m) counts as reached.
+    crossing_cost : float, default 20.0
+        When the goal is cut off on the map, the distance to it is measured
+        through the mapped obstacles with each metre of a cell of log-odds
+        ℓ > 0 costing ``1 + crossing_cost·ℓ`` metres
+        (:func:`planner.crossing_distance`): a doorway that blur has closed
+        (ℓ about 1) is worth a detour of tens of metres, a wall seen at the
+        map's clamp (ℓ about 3.5) some four times more, so the robot looks
+        first where the map's evidence for a barrier is weakest (≥ 0; 0: every
+        obstacle costs as free space does, the straight-line choice).
     """
 
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
@@ -96,6 +108,7 @@ class NavigatorConfig(TargetRules):
     fallbacks: Sequence[str] = FALLBACKS
     free_footprint: bool = True
     near: float = 0.3
+    crossing_cost: float = 20.0
     blacklist_resets: int = 3
 
     def __post_init__(self) -> None:
@@ -106,7 +119,7 @@ class NavigatorConfig(TargetRules):
         if not (math.isfinite(self.tight_factor) and 0.0 < self.tight_factor <= 1.0):
             raise ValueError(f"NavigatorConfig.tight_factor must be in (0, 1], "
                              f"got {self.tight_factor!r}")
-        for name in ("lookahead", "near"):
+        for name in ("lookahead", "near", "crossing_cost"):
             _check_length("NavigatorConfig", name, getattr(self, name))
         bad = [f for f in self.fallbacks if f not in FALLBACKS]
         if isinstance(self.fallbacks, str) or bad:
@@ -351,17 +364,19 @@ class GoalNavigator:
     def _pick_frontier(self, fld: PotentialField, clusters, start):
         """Return where to go when the goal is cut off on the current map.
 
-        The reachable cell nearest the goal while it brings the goal nearer;
-        else the reachable frontier cell with the least driven distance plus
-        distance to the goal; else the reachable cell nearest to a frontier
-        (to look again from close up), weighed the same way.
+        Distances to the goal are taken through the map's obstacles at their
+        price (:meth:`_to_goal`). First the reachable cell nearest the goal
+        that way, while it brings the goal nearer; else the reachable
+        frontier cell with the least driven distance plus distance to the
+        goal; else the reachable cell nearest to a frontier (to look again
+        from close up), weighed the same way.
         """
         spec = self.spec
         r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
         if not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
             return None
         dist = navigation_function(fld.free, spec, (r0, c0))
-        gx, gy = self._goal
+        to_goal = self._to_goal(fld)
         # First the reachable cell nearest the goal, as long as it brings the
         # goal nearer: close up, the sonar sees through a doorway that looks
         # shut from afar. Once reached it is blacklisted, so the robot never parks.
@@ -369,15 +384,17 @@ class GoalNavigator:
         xs, ys = spec.cell_to_world(rr, cc)
         keep = self._allowed(xs, ys, start)
         if keep.any():
-            to_goal = np.where(keep, np.hypot(xs - gx, ys - gy), np.inf)
-            i = int(np.argmin(to_goal))
-            if to_goal[i] < math.hypot(start[0] - gx, start[1] - gy) - self.config.near:
+            g = np.where(keep, to_goal[rr, cc], np.inf)
+            i = int(np.argmin(g))
+            if g[i] < to_goal[r0, c0] - self.config.near:
                 return float(xs[i]), float(ys[i])
         # Then the frontier that best brings the goal nearer.
         best = None
-        for d, fx, fy in reachable_cells(clusters, dist, spec):
-            cost = d + np.hypot(fx - gx, fy - gy)
-            cost[~self._allowed(fx, fy, start)] = np.inf
+        for cells in clusters:
+            d = dist[cells[:, 0], cells[:, 1]]
+            cost = d + to_goal[cells[:, 0], cells[:, 1]]
+            fx, fy = spec.cell_to_world(cells[:, 0], cells[:, 1])
+            cost[~(np.isfinite(d) & self._allowed(fx, fy, start))] = np.inf
             i = int(np.argmin(cost))
             if np.isfinite(cost[i]) and (best is None or cost[i] < best[0]):
                 best = (float(cost[i]), float(fx[i]), float(fy[i]))
@@ -386,8 +403,28 @@ class GoalNavigator:
         if not clusters or not keep.any():
             return None
         xs, ys, d = xs[keep], ys[keep], dist[rr[keep], cc[keep]]
-        i, _ = approach_cell(xs, ys, d, clusters, spec, goal=(gx, gy))
+        i, _ = approach_cell(xs, ys, d, clusters, spec, goal=self._goal)
         return float(xs[i]), float(ys[i])
+
+    def _to_goal(self, fld: PotentialField) -> np.ndarray:
+        """Distance (m) from every cell to the goal, mapped obstacles crossed at their price.
+
+        The field's free cells cost 1; the rest ``1 + crossing_cost·ℓ⁺``,
+        with ℓ⁺ the cell's positive log-odds (:attr:`NavigatorConfig.crossing_cost`).
+        """
+        cached = getattr(self, "_to_goal_cache", None)
+        if cached is not None and cached[0] is fld:
+            return cached[1]
+        spec = self.spec
+        p = np.clip(np.asarray(fld.map, dtype=np.float64), 1e-6, 1.0 - 1e-6)
+        evidence = np.maximum(np.log(p / (1.0 - p)), 0.0)
+        cost = 1.0 + np.where(fld.free, 0.0, self.config.crossing_cost * evidence)
+        g = tuple(int(v) for v in spec.world_to_cell(*self._goal, check=False))
+        if not spec.in_bounds(*g):
+            g = (int(np.clip(g[0], 0, spec.shape[0] - 1)), int(np.clip(g[1], 0, spec.shape[1] - 1)))
+        out = crossing_distance(cost, spec, g)
+        self._to_goal_cache = (fld, out)
+        return out
 
     def _allowed(self, xs, ys, start) -> np.ndarray:
         return allowed_targets(xs, ys, start, near=self.config.near, blacklist=self._blacklist,

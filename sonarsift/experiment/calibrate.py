@@ -20,8 +20,15 @@ surveys:
    (mean over surveys and both methods) is kept
    (:attr:`~fusion.calibration.SonarCalibration.discount`). The landmarks
    are replayed the same way with the SIFT table's evidence scaled by each α
-   of :data:`SIFT_DISCOUNTS` and scored over the cells a perfect camera
-   could have seen (:func:`~sonarsift.experiment.visible.visible_masks`).
+   of :data:`SIFT_DISCOUNTS`, each SIFT grid is fused with the sonar grid of
+   the sonar's fitted α by the presets' rules (log-odds sum, Dempster), and
+   the SIFT α whose fused maps have the lowest Brier score over the cells
+   both a perfect sonar and a perfect camera could have seen
+   (:func:`~sonarsift.experiment.visible.visible_masks`) is kept. The SIFT
+   map is a map's second source, not a map on its own: a factor fitted on
+   the SIFT-only map counts its correlated frames as independent when they
+   meet the sonar's evidence, and the fused map comes out worse than the
+   sonar alone.
 
 The two tables are written as JSON; the ones that ship with the package
 (``fusion/data/sonar_calibration.json``, ``fusion/data/sift_calibration.json``)
@@ -126,8 +133,8 @@ def calibration_task(task: dict) -> dict:
             "stereo_config": dataclasses.asdict(stereo), "wall_s": time.perf_counter() - t0}
 
 
-def _sift_briers(task: dict, spec, truth) -> dict:
-    """Brier of one survey's Bayes and DS SIFT maps for each α, over the camera-visible cells.
+def _sift_grids(task: dict, spec) -> dict:
+    """One survey's Bayes and DS SIFT grids for each α of ``task["sift_alphas"]``.
 
     Each frame is binned once (:func:`fusion.stereo_calibration.landmark_bins`)
     and looked up in every α's tables (:func:`~fusion.stereo_calibration.evidence_from_bins`):
@@ -138,7 +145,6 @@ def _sift_briers(task: dict, spec, truth) -> dict:
     from ..fusion.stereo_calibration import SiftCalibration, evidence_from_bins, landmark_bins
 
     table = SiftCalibration.from_dict(task["sift_table"])
-    visible = np.asarray(task["camera_visible"], bool)
     m_max = float(task["m_max"])
     binned = [landmark_bins(lm, spec, table.bins) for lm in _landmarks_from(task["landmarks"])]
     out = {}
@@ -150,10 +156,21 @@ def _sift_briers(task: dict, spec, truth) -> dict:
             ev = evidence_from_bins(b, *flat)
             bayes.update_cells(ev)
             ds.update_cells(ev)
-        out[str(alpha)] = [
-            float(fusion.map_metrics(p, truth, visible, free_space=~truth)["brier"])
-            for p in (bayes.prob(), ds.pignistic())]
+        out[str(alpha)] = (bayes, ds)
     return out
+
+
+def _fused_briers(sonar: tuple, sift: tuple, truth, cells) -> list[float]:
+    """Brier of the default fusion rules' maps (log-odds sum, Dempster) over ``cells``."""
+    from .. import fusion
+
+    (b_sonar, d_sonar), (b_sift, d_sift) = sonar, sift
+    lo = fusion.logodds_fuse(b_sonar.log_odds, b_sift.log_odds,
+                             bounds=(b_sonar.lo_min, b_sonar.lo_max))
+    bayes = 1.0 / (1.0 + np.exp(-lo))
+    ds = fusion.pignistic(fusion.ds_combine(d_sonar.masses, d_sift.masses)[0])
+    return [float(fusion.map_metrics(p, truth, cells, free_space=~truth)["brier"])
+            for p in (bayes, ds)]
 
 
 def discount_task(task: dict) -> dict:
@@ -170,20 +187,31 @@ def discount_task(task: dict) -> dict:
     visible = np.asarray(task["visible"], bool)
     scans = _scans_from(task["scans"])
     table = SonarCalibration.from_dict(task["table"])
+    sonar = {}
     out = {}
     for alpha in task["alphas"]:
-
         model = fusion.SonarModel(inverse="calibrated",
                                   calibration=dataclasses.replace(table, discount=alpha))
         bayes, ds = fusion.BayesGrid(spec), fusion.DSGrid(spec)
         for scan in scans:
             fusion.sonar.apply_scan(scan, model, spec, bayes=bayes, ds=ds)
+        sonar[str(alpha)] = (bayes, ds)
         out[str(alpha)] = [
             float(fusion.map_metrics(p, truth, visible, free_space=~truth)["brier"])
             for p in (bayes.prob(), ds.pignistic())]
     result = {"task": task["name"], "brier": out}
     if "sift_table" in task:
-        result["sift_brier"] = _sift_briers(task, spec, truth)
+        camera = np.asarray(task["camera_visible"], bool)
+        sift = _sift_grids(task, spec)
+        result["sift_brier"] = {
+            a: [float(fusion.map_metrics(p, truth, camera, free_space=~truth)["brier"])
+                for p in (b.prob(), d.pignistic())] for a, (b, d) in sift.items()}
+        # The fused maps over the cells both sensors could have seen, for every
+        # pair of factors: the SIFT factor is chosen on the maps it is fused into.
+        both = visible & camera
+        result["fused_brier"] = {
+            sa: {fa: _fused_briers(sonar[sa], sift[fa], truth, both) for fa in sift}
+            for sa in sonar}
     return result
 
 
@@ -286,12 +314,16 @@ def calibrate(out: str, *, families: Sequence[str] | None = None, seeds: int = 3
                                  provenance=sift_provenance)
     fits: dict[str, list] = {}
     sift_fits: dict[str, list] = {}
+    fused_fits: dict[str, dict[str, list]] = {}
 
     def on_fit(result: dict) -> None:
         for alpha, b in result["brier"].items():
             fits.setdefault(alpha, []).extend(b)
         for alpha, b in result["sift_brier"].items():
             sift_fits.setdefault(alpha, []).extend(b)
+        for sa, row in result["fused_brier"].items():
+            for fa, b in row.items():
+                fused_fits.setdefault(sa, {}).setdefault(fa, []).extend(b)
 
     fit_tasks = [{"name": f"{r['task']['family']}:{r['task']['seed']}", "spec": r["spec"],
                   "truth": r["truth"], "visible": r["visible"], "scans": r["scans"],
@@ -305,10 +337,13 @@ def calibrate(out: str, *, families: Sequence[str] | None = None, seeds: int = 3
     provenance["discount_fit"] = {"criterion": "mean Brier over visible cells, Bayes and DS "
                                                "sonar maps", "brier": brier}
     sift_brier = {a: float(np.mean(v)) for a, v in sift_fits.items()}
-    sift_best = min(sift_brier, key=lambda a: (sift_brier[a], -float(a)))
-    sift_provenance["discount_fit"] = {"criterion": "mean Brier over camera-visible cells, "
-                                                    "Bayes and DS SIFT maps",
-                                       "brier": sift_brier}
+    fused_brier = {a: float(np.mean(v)) for a, v in fused_fits[best].items()}
+    sift_best = min(fused_brier, key=lambda a: (fused_brier[a], -float(a)))
+    sift_provenance["discount_fit"] = {
+        "criterion": "mean Brier over the cells both a perfect sonar and a perfect camera "
+                     "could have seen, Bayes (log-odds sum) and DS (Dempster) fused maps, "
+                     f"with the sonar at its fitted factor {float(best)}",
+        "brier": fused_brier, "sift_only_brier": sift_brier}
 
     table = dataclasses.replace(table, discount=float(best), provenance=provenance)
     table.save(out)
@@ -321,7 +356,8 @@ def calibrate(out: str, *, families: Sequence[str] | None = None, seeds: int = 3
                "sift": {"path": out_sift,
                         "samples": int(sift_totals[0].sum() + sift_totals[2].sum()),
                         "prior": sift_table.prior, "discount": sift_table.discount,
-                        "brier": sift_brier, "n_frames": sift_provenance["n_frames"],
+                        "brier": fused_brier, "sift_only_brier": sift_brier,
+                        "n_frames": sift_provenance["n_frames"],
                         "n_landmarks": sift_provenance["n_landmarks"]},
                "wall_s": time.perf_counter() - t0}
     return json.loads(json.dumps(summary, default=lambda v: None if not math.isfinite(v) else v))

@@ -64,6 +64,9 @@ def test_a_tiny_calibration_measures_the_sonar_and_fits_its_reliability(tmp_path
     sfit = sprov["discount_fit"]["brier"]
     assert set(map(float, sfit)) == set(SIFT_DISCOUNTS)
     assert sift.discount == min(map(float, sfit), key=lambda a: sfit[str(a)])
+    # The SIFT factor is fitted on the fused maps; the SIFT-only scores are kept beside.
+    assert "fused maps" in sprov["discount_fit"]["criterion"]
+    assert set(map(float, sprov["discount_fit"]["sift_only_brier"])) == set(SIFT_DISCOUNTS)
     # A landmark's own cell is occupied more often than a cell a metre before it.
     near = sift.hit_occupied[:, 0].sum() / sift.hit_counts[:, 0].sum()
     far = sift.bins.offset_edges[:-1] >= 1.0

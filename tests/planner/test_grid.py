@@ -8,7 +8,14 @@ from scipy.sparse import lil_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from sonarsift.fusion import GridSpec
-from sonarsift.planner import FieldConfig, PotentialField, astar, astar_length, navigation_function
+from sonarsift.planner import (
+    FieldConfig,
+    PotentialField,
+    astar,
+    astar_length,
+    crossing_distance,
+    navigation_function,
+)
 
 NB8 = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
 
@@ -166,3 +173,55 @@ def test_navigation_function_rejects_bad_input():
     for cell in ((4, 0), (0, 5), (-1, 2)):
         with pytest.raises(ValueError, match="goal_cell"):
             navigation_function(free, spec, cell)
+
+
+def _octile(dr, dc, res):
+    a, b = abs(dr), abs(dc)
+    return res * (max(a, b) - min(a, b) + math.sqrt(2.0) * min(a, b))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(3, 14), st.integers(3, 14), st.integers(0, 2**32 - 1))
+def test_crossing_distance_is_octile_on_open_floor_and_between_the_bounds(h, w, seed):
+    """Cost 1 everywhere: the octile distance. Dearer cells: never below that, never above
+    the free cells' wavefront, and equal to it where no cell is worth crossing."""
+    rng = np.random.default_rng(seed)
+    spec = GridSpec((0.0, 0.0), 0.1, (h, w))
+    g = (int(rng.integers(h)), int(rng.integers(w)))
+    rr, cc = np.mgrid[0:h, 0:w]
+    octile = np.vectorize(lambda r, c: _octile(r - g[0], c - g[1], 0.1))(rr, cc)
+    np.testing.assert_allclose(crossing_distance(np.ones((h, w)), spec, g), octile, atol=1e-9)
+    blocked = rng.random((h, w)) < 0.3
+    blocked[g] = False
+    cost = np.where(blocked, 1.0 + rng.uniform(0.0, 30.0, (h, w)), 1.0)
+    d = crossing_distance(cost, spec, g)
+    wave = navigation_function(~blocked, spec, g)
+    assert np.all(d >= octile - 1e-9)
+    assert np.all(d[~blocked] <= wave[~blocked] + 1e-9)
+    # So dear that any crossing costs more than the longest free detour.
+    huge = crossing_distance(np.where(blocked, 1e6, 1.0), spec, g)
+    finite = np.isfinite(wave)
+    np.testing.assert_allclose(huge[finite], wave[finite], atol=1e-9)
+
+
+def test_crossing_distance_crosses_where_the_barrier_is_cheapest():
+    """A wall across the floor, dear everywhere but one weak stretch far from the straight line."""
+    spec = GridSpec((0.0, 0.0), 0.1, (30, 40))
+    cost = np.ones(spec.shape)
+    cost[:, 20] = 100.0
+    cost[25:28, 20] = 2.0              # the weak stretch, rows 25-27
+    g = (5, 30)
+    d = crossing_distance(cost, spec, g)
+    # From (5, 10), straight across costs 100 × 0.1 m at least; round by the weak stretch
+    # costs its octile detour plus 0.1 m × 2.
+    through_weak = _octile(25 - 5, 20 - 10, 0.1) + _octile(5 - 25, 30 - 20, 0.1)
+    assert d[5, 10] <= through_weak + 0.1 * 2.0 + 1e-9
+    assert d[5, 10] < 0.1 * 100.0
+
+
+@pytest.mark.parametrize(("cost", "match"), [(np.zeros((4, 4)), ">= 1"),
+                                             (np.full((4, 4), np.nan), "finite"),
+                                             (np.ones((3, 4)), "shape")])
+def test_crossing_distance_refuses_bad_costs(cost, match):
+    with pytest.raises(ValueError, match=match):
+        crossing_distance(cost, GridSpec((0.0, 0.0), 0.1, (4, 4)), (0, 0))

@@ -190,3 +190,27 @@ def test_frontier_choice_with_only_too_near_and_unreachable_frontiers():
     assert target is not None
     assert target[0] < 3.0
     assert math.hypot(target[0] - 2.6, target[1] - 2.05) >= nav.config.near
+
+
+@pytest.mark.parametrize("side", [0, 1])
+def test_a_shut_goal_is_sought_where_the_maps_barrier_is_weakest(side):
+    """The map shuts the goal off behind a wall seen solid right across from the robot, with
+    one stretch far away marked occupied only faintly (a doorway the cone's blur has
+    closed). The navigator must go and look at the faint stretch, not at the solid wall
+    nearest the goal in a straight line."""
+    spec = GridSpec((0.0, 0.0), RES, (60, 60))
+    grid = np.full(spec.shape, 0.05, np.float32)
+    grid[[0, -1], :] = 0.97
+    grid[:, [0, -1]] = 0.97
+    grid[:, 30:32] = 0.97              # the wall, solid at the map's clamp
+    rows = slice(48, 56) if side else slice(4, 12)
+    grid[rows, 30:32] = 0.7            # the faint stretch: occupied on the map, weakly
+    nav = GoalNavigator(spec, NavigatorConfig(
+        planner=PlannerConfig(field=FieldConfig(robot_radius=0.25))))
+    start, goal = (2.0, 3.0, 0.0), (4.5, 3.0)
+    nav.command(start, grid, goal, speed_limits=LIMITS)
+    assert nav.source == "frontier"
+    end = nav.path[-1]
+    weak_y = 5.2 if side else 0.8
+    assert end[0] < 3.0                # on the robot's side of the wall
+    assert abs(end[1] - weak_y) < 0.6, (end, weak_y)

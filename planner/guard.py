@@ -5,7 +5,11 @@ robot's base frame) is swept along a command ``(v, ω)`` for ``horizon``
 seconds; a command whose swept footprint would end nearer an obstacle point
 than ``margin``, and nearer than the robot stands now, is replaced by the
 first safe one of: turning in place the way commanded, creeping straight
-ahead, turning the other way, backing off; ``(0, 0)`` when none is.
+ahead, backing off, turning the other way; ``(0, 0)`` when none is. Backing
+off comes before the opposite turn: the driver above still wants the first
+turn, so answering it with the opposite one rocks the robot between two
+headings for ever in a dead end too tight to turn in, where backing off
+makes the room the turn needs.
 
 Obstacle points come from the caller: the latest sonar echoes, each taken as
 the whole arc of its cone (:func:`echo_arc_points`): like nav2's collision
@@ -247,7 +251,7 @@ class SafetyGuard:
         turn = math.copysign(max(abs(omega), self.config.min_turn_fraction * w_max),
                              omega if omega != 0 else 1.0)
         creep = self.config.creep_fraction * v_max
-        for cmd in ((0.0, turn), (creep, 0.0), (0.0, -turn), (-creep, 0.0)):
+        for cmd in ((0.0, turn), (creep, 0.0), (-creep, 0.0), (0.0, -turn)):
             if not unsafe(cmd):
                 return cmd
         return 0.0, 0.0

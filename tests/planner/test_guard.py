@@ -70,6 +70,20 @@ def test_backs_off_when_turning_would_swing_the_front_into_an_echo():
     assert _guard(echo, 0.0, 0.2) is None
 
 
+def test_a_refused_turn_is_answered_by_backing_off_not_by_the_opposite_turn():
+    """A post at (0.12, -0.23), 0.08 m off the right face: turning right for 0.3 s swings
+    the front-right corner (radius 0.25 m) within 0.01 m of it (radius 0.26 m). A point
+    ahead-left at (0.24, 0.10), 0.04 m before the front face: creeping 0.0375 m leaves
+    0.0025 m; turning left carries the face away from it (0.26 cos(22.6° − θ) grows) and
+    leaves the post alone. The opposite turn is safe, but the driver still wants the right
+    turn and would ask again next step: the guard backs off instead, which makes room."""
+    post = np.array([[0.12, -0.23]])
+    ahead = np.array([[0.24, 0.10]])
+    assert _guard(ahead, 0.0, 1.5) is None          # the left turn alone is safe
+    assert _guard(post, 0.0, -1.5) == pytest.approx((0.125, 0.0))   # creeping is, here
+    assert _guard(np.vstack([post, ahead]), 0.0, -1.5) == pytest.approx((-0.125, 0.0))
+
+
 def test_a_cell_surface_counts_half_a_cell_nearer():
     # A point 0.07 m ahead of the face; 0.05 m/s for 0.3 s closes 0.015 m: 0.055
     # left as an echo (safe), 0.055 - 0.04 = 0.015 as the centre of a 0.08 m cell.

@@ -12,7 +12,10 @@ with the full policy and with one part taken out at a time:
 * ``no_frontier``: ``fallbacks=("astar_tight",)`` (no A* to the reachable cell
   nearest the goal);
 * ``no_free``: ``free_footprint=False`` (the robot's own footprint not marked
-  free before planning).
+  free before planning);
+* ``straight_line``: ``crossing_cost=0`` (a goal the map cuts off is sought by
+  its distance with the map's obstacles ignored, not through the map's weakest
+  barrier).
 
 Each row: variant, fusion method, reached / collided / timed out, and the
 seeds that did not reach the goal.
@@ -35,6 +38,7 @@ VARIANT_SWITCHES = {
     "no_tight": {"fallbacks": ("frontier",)},
     "no_frontier": {"fallbacks": ("astar_tight",)},
     "no_free": {"free_footprint": False},
+    "straight_line": {"crossing_cost": 0.0},
 }
 VARIANTS = tuple(VARIANT_SWITCHES)
 

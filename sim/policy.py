@@ -72,6 +72,10 @@ class PotentialFieldPolicy:
         The fallbacks tried, in the order above, when the plan fails.
     free_footprint : bool, default True
         Mark the robot's footprint and the goal's disc free before planning.
+    crossing_cost : float, default 20.0
+        Price of crossing the map's obstacles when the goal is cut off
+        (:attr:`planner.NavigatorConfig.crossing_cost`; 0: straight-line
+        distances to the goal).
 
     Raises
     ------
@@ -100,6 +104,7 @@ class PotentialFieldPolicy:
         guard_horizon: float = 0.3,
         fallbacks: Sequence[str] = FALLBACKS,
         free_footprint: bool = True,
+        crossing_cost: float = 20.0,
     ) -> None:
         base = env.unwrapped
         for attr in ("current_map", "map_spec", "pose", "goal", "speed_limits", "episode",
@@ -121,7 +126,8 @@ class PotentialFieldPolicy:
         #: The navigation settings (checked here: bad values raise ValueError).
         self.nav_config = planner.NavigatorConfig(
             planner=planner_config, tight_factor=tight_factor, replan_every=replan_every,
-            lookahead=lookahead, fallbacks=fallbacks, free_footprint=free_footprint)
+            lookahead=lookahead, fallbacks=fallbacks, free_footprint=free_footprint,
+            crossing_cost=crossing_cost)
         self.config = planner_config
         self.follower_config = follower_config
         self.guard_margin = None if guard_margin is None else float(guard_margin)

@@ -17,7 +17,8 @@ frontiers lie at the edge of the unknown, and a wall discovered on the way
 enters the map before the robot reaches it (the guard is the last line of
 defence). A target that could not be planned to, or that brought no progress
 for ``patience`` steps, is blacklisted within ``blacklist_radius``, as
-explore_lite does. Exploration ends when no reachable frontier is left.
+explore_lite does; a run of guard vetoes only makes a new plan. Exploration
+ends when no reachable frontier is left.
 
 Only the map, the robot's pose and its latest scan steer the robot: nothing
 here can see a ground truth. Pure numpy and scipy, so it also runs on a real
@@ -91,8 +92,13 @@ class TargetRules:
     progress : float, default 0.2
         See ``patience`` (m, ≥ 0).
     stuck_steps : int, default 8
-        Consecutive guard vetoes after which the target is given up and a new
-        plan made, so creeping and backing off cannot deadlock (≥ 1).
+        Consecutive guard vetoes after which a new plan is made from where the
+        robot stands, so creeping and backing off cannot deadlock (≥ 1). The
+        target is kept: a run of vetoes says the path met something close by
+        (the guard has just backed the robot off it), not that the target is
+        wrong; a target that brings no progress is given up by ``patience``.
+        Giving targets up on vetoes blacklisted good frontiers next to every
+        desk and doorway the guard backed away from, and left rooms unvisited.
     blacklist_radius : float, default 0.5
         Frontier cells within this distance (m) of a blacklisted target are
         ignored (≥ 0).
@@ -357,8 +363,8 @@ class FrontierExplorer:
         if (self._follower is None or self._follower.reached
                 or self._since_plan >= self.config.replan_every
                 or self._vetoes >= self.config.stuck_steps):
-            if self._vetoes >= self.config.stuck_steps:
-                self._give_up()
+            # After a run of vetoes the path is planned again from where the
+            # robot stands; the target stays (``patience`` gives it up).
             self._replan(pose, grid, unknown)
             if self.done:
                 return 0.0, 0.0

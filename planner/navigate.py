@@ -206,8 +206,8 @@ class GoalNavigator:
         if (self._follower is None or self._since_plan >= self.config.replan_every
                 or self._follower.reached or self._vetoes >= self.config.stuck_steps
                 or self._blocked(pose, grid)):
-            if self._vetoes >= self.config.stuck_steps:
-                self._give_up()
+            # After a run of vetoes, a new plan from where the robot stands;
+            # a frontier target stays until ``patience`` gives it up.
             self._replan(pose, grid, unknown)
         if self._follower is None:
             v, omega = 0.0, speed_limits[1]
@@ -445,11 +445,3 @@ class GoalNavigator:
             self._follower = None
             if self._frontier_since >= self.config.patience:
                 self.stats["given_up"] += 1
-
-    def _give_up(self) -> None:
-        if self._frontier is not None:
-            self._blacklist.append(self._frontier)
-            self._frontier = None
-        self.stats["given_up"] += 1
-        self._follower = None
-        self._vetoes = 0

@@ -170,3 +170,33 @@ def test_a_frontier_that_looking_cannot_resolve_is_visited_once_not_circled():
     assert ex.done, ex.stats
     reach = reachable_component(free_for_robot(truth, spec, HALF_WIDTH), spec, (0.55, 0.55))
     assert seen[reach & ~dark].mean() >= 0.99
+
+
+def test_a_run_of_guard_vetoes_makes_a_new_plan_and_keeps_the_frontier():
+    """An echo 0.04 m before the nose vetoes every command but backing off; the robot is
+    held where it stands (a desk the guard keeps backing away from). After ``stuck_steps``
+    vetoes the explorer plans again; it must not blacklist the frontier it was going to,
+    which nothing says is wrong (only ``patience`` gives a target up)."""
+    from sonarsift.fusion import SonarScan
+
+    spec = GridSpec((-1.0, -2.0), RES, (40, 60))
+    grid = np.full(spec.shape, 0.05, np.float32)
+    grid[[0, -1], :] = grid[:, [0, -1]] = 0.95
+    unknown = np.zeros(spec.shape, bool)
+    unknown[1:-1, 35:-1] = True                     # x > 2.5 m: not seen yet
+    grid[unknown] = 0.5
+    cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2)
+    ex = FrontierExplorer(spec, cfg, BOX)
+    pose = np.array((0.0, 0.0, 0.0))
+    scan = SonarScan(ranges=np.array([0.04]), poses=np.array([[0.15, 0.0, 0.0]]),
+                     aperture=math.radians(2.0), min_range=0.02, max_range=5.0,
+                     no_echo=np.array([False]))
+    ex.command(pose, grid, unknown, speed_limits=LIMITS)      # plan, no echo yet
+    first = ex.target
+    assert first is not None and first[0] > 2.0
+    for _ in range(2 * cfg.stuck_steps + 2):
+        v, _w = ex.command(pose, grid, unknown, speed_limits=LIMITS, scan=scan)
+        assert v <= 0.0                                       # the guard holds the nose back
+    assert ex.stats["guard"] >= 2 * cfg.stuck_steps
+    assert ex.stats["blacklisted"] == 0, ex.stats
+    assert ex.target is not None and math.dist(ex.target, first) <= cfg.blacklist_radius

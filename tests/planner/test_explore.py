@@ -193,10 +193,12 @@ def test_a_run_of_guard_vetoes_makes_a_new_plan_and_keeps_the_frontier():
                      no_echo=np.array([False]))
     ex.command(pose, grid, unknown, speed_limits=LIMITS)      # plan, no echo yet
     first = ex.target
-    assert first is not None and first[0] > 2.0
+    assert first is not None
+    assert first[0] > 2.0
     for _ in range(2 * cfg.stuck_steps + 2):
         v, _w = ex.command(pose, grid, unknown, speed_limits=LIMITS, scan=scan)
         assert v <= 0.0                                       # the guard holds the nose back
     assert ex.stats["guard"] >= 2 * cfg.stuck_steps
     assert ex.stats["blacklisted"] == 0, ex.stats
-    assert ex.target is not None and math.dist(ex.target, first) <= cfg.blacklist_radius
+    assert ex.target is not None
+    assert math.dist(ex.target, first) <= cfg.blacklist_radius

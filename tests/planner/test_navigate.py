@@ -152,6 +152,15 @@ def test_progress_sets_what_counts_as_getting_nearer_a_frontier(progress, given_
     assert nav.stats["given_up"] == given_up
 
 
+def _frontier_path_end(spec, grid, start, goal):
+    """Where the first plan of a navigator (inflation 0.25 m) ends; it must be a frontier's."""
+    nav = GoalNavigator(spec, NavigatorConfig(
+        planner=PlannerConfig(field=FieldConfig(robot_radius=0.25))))
+    nav.command(start, grid, goal, speed_limits=LIMITS)
+    assert nav.source == "frontier"
+    return nav.path[-1]
+
+
 def test_an_unreachable_frontier_is_looked_at_from_the_nearest_reachable_cell():
     # The robot stands against a wall with the goal straight behind it; beyond
     # the wall a known-free strip borders the unknown: a frontier it cannot
@@ -165,14 +174,10 @@ def test_an_unreachable_frontier_is_looked_at_from_the_nearest_reachable_cell():
     grid[[0, -1], :30] = 0.95
     grid[:, 0] = 0.95
     grid[19:21, 27:29] = 0.5           # a little unknown right beside the robot: too near to visit
-    nav = GoalNavigator(spec, NavigatorConfig(
-        planner=PlannerConfig(field=FieldConfig(robot_radius=0.25))))
-    start, goal = (2.6, 2.0, 0.0), (4.5, 2.0)
-    nav.command(start, grid, goal, speed_limits=LIMITS)
-    assert nav.source == "frontier"
-    end = nav.path[-1]
+    start = (2.6, 2.0, 0.0)
+    end = _frontier_path_end(spec, grid, start, (4.5, 2.0))
     assert end[0] < 3.0  # on the robot's side of the wall
-    assert math.hypot(end[0] - start[0], end[1] - start[1]) >= nav.config.near
+    assert math.hypot(end[0] - start[0], end[1] - start[1]) >= NavigatorConfig().near
 
 
 def test_frontier_choice_with_only_too_near_and_unreachable_frontiers():
@@ -205,12 +210,7 @@ def test_a_shut_goal_is_sought_where_the_maps_barrier_is_weakest(side):
     grid[:, 30:32] = 0.97              # the wall, solid at the map's clamp
     rows = slice(48, 56) if side else slice(4, 12)
     grid[rows, 30:32] = 0.7            # the faint stretch: occupied on the map, weakly
-    nav = GoalNavigator(spec, NavigatorConfig(
-        planner=PlannerConfig(field=FieldConfig(robot_radius=0.25))))
-    start, goal = (2.0, 3.0, 0.0), (4.5, 3.0)
-    nav.command(start, grid, goal, speed_limits=LIMITS)
-    assert nav.source == "frontier"
-    end = nav.path[-1]
+    end = _frontier_path_end(spec, grid, (2.0, 3.0, 0.0), (4.5, 3.0))
     weak_y = 5.2 if side else 0.8
     assert end[0] < 3.0                # on the robot's side of the wall
     assert abs(end[1] - weak_y) < 0.6, (end, weak_y)

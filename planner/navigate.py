@@ -169,6 +169,8 @@ class GoalNavigator:
         self._frontier_since = 0
         self._blacklist: list[tuple[float, float]] = []
         self._resets = 0
+        # The last field's distances to the goal (one Dijkstra per field and goal).
+        self._to_goal_cache: tuple[PotentialField, np.ndarray] | None = None
         self.source = "none"
 
     @property
@@ -412,7 +414,7 @@ class GoalNavigator:
         The field's free cells cost 1; the rest ``1 + crossing_cost·ℓ⁺``,
         with ℓ⁺ the cell's positive log-odds (:attr:`NavigatorConfig.crossing_cost`).
         """
-        cached = getattr(self, "_to_goal_cache", None)
+        cached = self._to_goal_cache
         if cached is not None and cached[0] is fld:
             return cached[1]
         spec = self.spec

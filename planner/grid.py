@@ -45,25 +45,30 @@ def _as_field(map_or_obstacles, spec: GridSpec, config: FieldConfig | None) -> P
     return PotentialField(map_or_obstacles, spec, config)
 
 
-def grid_graph(free: np.ndarray, resolution: float = 1.0) -> csr_matrix:
+def grid_graph(free: np.ndarray, resolution: float = 1.0, cost=None) -> csr_matrix:
     """8-connected graph over the ``True`` cells of ``free`` (flat C-order node ids).
 
-    Edge weights are ``resolution`` (side) and ``resolution·√2`` (diagonal); the
-    matrix is symmetric, for ``scipy.sparse.csgraph``.
+    Edge weights are ``resolution`` (side) and ``resolution·√2`` (diagonal),
+    each times the mean of its two cells' ``cost`` factors when ``cost``
+    (an array of ``free``'s shape) is given; the matrix is symmetric, for
+    ``scipy.sparse.csgraph``.
     """
     free = np.asarray(free, dtype=bool)
     h, w = free.shape
     ids = np.arange(h * w).reshape(h, w)
     rows, cols, wts = [], [], []
-    for dr, dc, cost in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, _SQRT2), (1, -1, _SQRT2)):
+    for dr, dc, step in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, _SQRT2), (1, -1, _SQRT2)):
         r0, r1 = 0, h - dr
         c0, c1 = max(0, -dc), w - max(0, dc)
         a = free[r0:r1, c0:c1] & free[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
         u = ids[r0:r1, c0:c1][a]
         v = ids[r0 + dr : r1 + dr, c0 + dc : c1 + dc][a]
+        wt = np.full(u.size, step * resolution)
+        if cost is not None:
+            wt = wt * 0.5 * (cost.flat[u] + cost.flat[v])
         rows += [u, v]
         cols += [v, u]
-        wts += [np.full(u.size, cost * resolution)] * 2
+        wts += [wt, wt]
     r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
     c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
     d = np.concatenate(wts) if wts else np.zeros(0)
@@ -104,18 +109,7 @@ def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell: tuple[int, in
     gr, gc = (int(v) for v in goal_cell)
     if not (0 <= gr < h and 0 <= gc < w):
         raise ValueError(f"goal_cell {goal_cell} is outside the {h}x{w} grid")
-    ids = np.arange(h * w).reshape(h, w)
-    rows, cols, wts = [], [], []
-    for dr, dc, step in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, _SQRT2), (1, -1, _SQRT2)):
-        r1, c0, c1 = h - dr, max(0, -dc), w - max(0, dc)
-        u = ids[0:r1, c0:c1].ravel()
-        v = ids[dr:r1 + dr, c0 + dc:c1 + dc].ravel()
-        wt = step * spec.resolution * 0.5 * (cost.flat[u] + cost.flat[v])
-        rows += [u, v]
-        cols += [v, u]
-        wts += [wt, wt]
-    graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(h * w, h * w)).tocsr()
+    graph = grid_graph(np.ones((h, w), bool), spec.resolution, cost=cost)
     return dijkstra(graph, indices=gr * w + gc).reshape(h, w)
 
 

@@ -24,7 +24,7 @@ from .combine import (
 )
 from .ds import DSGrid
 from .mapfile import SavedMaps, load_maps, save_maps
-from .mapper import MAP_NAMES, PLANNING_MAPS, Mapper, footprint_cells, planning_map
+from .mapper import MAP_NAMES, PLANNING_MAPS, Mapper, check_low_band, footprint_cells, planning_map
 from .metrics import map_metrics, score_mapper
 from .nav2 import export_nav2, import_nav2
 from .raycast import RayHits, cast_rays, ray_cells, ray_evidence, scan_cells, visible_cells
@@ -65,6 +65,7 @@ __all__ = [
     "belief",
     "camera_visible",
     "cast_rays",
+    "check_low_band",
     "default_sift_calibration",
     "default_sonar_calibration",
     "detect_landmarks",

@@ -28,12 +28,13 @@ from .combine import (
 from .ds import DSGrid
 from .sonar import SonarModel, apply_scan
 from .stereo_calibration import SiftModel
-from .types import GridSpec, Landmarks, SonarScan, StereoFrame
+from .types import CellEvidence, GridSpec, Landmarks, SonarScan, StereoFrame
 
 if TYPE_CHECKING:  # fusion.stereo is written separately and imported lazily
     from .stereo import StereoConfig
 
-__all__ = ["MAP_NAMES", "PLANNING_MAPS", "Mapper", "footprint_cells", "planning_map"]
+__all__ = ["MAP_NAMES", "PLANNING_MAPS", "Mapper", "check_low_band", "footprint_cells",
+           "planning_map"]
 
 _SENSORS = ("sonar", "sift", "fused", "footprint")
 
@@ -96,6 +97,19 @@ def planning_map(name: str, maps) -> np.ndarray:
     if missing:
         raise ValueError(f"planning map {name!r} needs the layer(s) {missing}, which maps lacks")
     return _planning_from(name, maps.__getitem__)
+
+
+def check_low_band(band) -> tuple[float, float] | None:
+    """Return ``band`` as finite floats ``(z_lo, z_hi)``, ``z_lo < z_hi``, or None; else raise."""
+    if band is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"low_band must be a pair (z_lo, z_hi) of heights, got {band!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ValueError(f"low_band needs finite heights z_lo < z_hi, got {band!r}")
+    return lo, hi
 
 
 # --------------------------------------------------------------------------- footprint
@@ -238,6 +252,17 @@ class Mapper:
         The fusion rules of both methods and their settings; default
         ``FusionConfig()``, the paper's rules (T_o threshold rule, Dempster's
         rule), with ``t_o`` if given.
+    low_band : (float, float), optional
+        Heights ``(z_lo, z_hi)``, metres, of the band the robot's body sweeps
+        below the sonar ring, which the ring's cones never see (an obstacle
+        lower than the transducers). SIFT landmarks with ``z_lo <= z < z_hi``
+        also feed a second pair of grids, ``bayes_low`` and ``ds_low``, with
+        their occupied evidence only (same cells and values for both
+        methods), and the fused maps add them by the "either band" rule (see
+        :meth:`bayes_fused`): the sonar's free evidence is about its own plane
+        and cannot clear an obstacle under it. ``None`` (default, the
+        paper's mapper): no such grids, the fused maps are the two-sensor
+        rules alone.
     footprint_error : float
         Probability ε that the footprint wrongly certifies a cell free (pose
         error, or an obstacle placed there later), 0 < ε < 1 − 0.97; default
@@ -255,6 +280,7 @@ class Mapper:
         sift_model: SiftModel | None = None,
         t_o: float | None = None,
         fusion: FusionConfig | None = None,
+        low_band: tuple[float, float] | None = None,
         footprint_error: float = FOOTPRINT_ERROR,
     ) -> None:
         if not isinstance(spec, GridSpec):
@@ -281,6 +307,12 @@ class Mapper:
         cap = self.bayes_sonar.certified_max
         self.ds_sonar = DSGrid(spec, footprint_error=footprint_error, certified_max=cap)
         self.ds_sift = DSGrid(spec, footprint_error=footprint_error, certified_max=cap)
+        self.low_band = check_low_band(low_band)
+        if self.low_band is None:
+            self.bayes_low = self.ds_low = None
+        else:
+            self.bayes_low = BayesGrid(spec, footprint_error=footprint_error)
+            self.ds_low = DSGrid(spec, footprint_error=footprint_error, certified_max=cap)
 
     @property
     def t_o(self) -> float:
@@ -334,6 +366,33 @@ class Mapper:
         ev = landmark_evidence(lm, self.spec, self.stereo_config, model=self.sift_model)
         self.bayes_sift.update_cells(ev)
         self.ds_sift.update_cells(ev)
+        if self.low_band is not None and len(lm):
+            self._add_low(lm)
+
+    def _add_low(self, lm: Landmarks) -> None:
+        # Only landmarks placed to within a cell (xy standard deviation, largest
+        # axis) and only the cell each one lies in: nothing in these grids ever
+        # frees a cell but the body, so a footprint's blur along a far
+        # landmark's depth would stay for good.
+        z = lm.points[:, 2]
+        sd = np.sqrt(np.linalg.eigvalsh(lm.cov[:, :2, :2])[:, -1].clip(min=0.0))
+        low = (z >= self.low_band[0]) & (z < self.low_band[1]) & (sd <= self.spec.resolution)
+        if not low.any():
+            return
+        from .stereo import landmark_evidence
+
+        sub = Landmarks(lm.points[low], lm.cov[low], lm.camera, lm.time)
+        e = landmark_evidence(sub, self.spec, self.stereo_config, model=self.sift_model)
+        r, c = self.spec.world_to_cell(sub.points[:, 0], sub.points[:, 1], check=False)
+        rows, cols = self.spec.shape
+        on = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+        own = np.ravel_multi_index((r[on], c[on]), self.spec.shape)
+        hit = np.isin(e.index, own) & (e.phi_o > e.phi_e)
+        if not hit.any():
+            return
+        ev = CellEvidence(e.index[hit], e.phi_o[hit], np.zeros(int(hit.sum()), np.float32))
+        self.bayes_low.update_cells(ev)
+        self.ds_low.update_cells(ev)
 
     def add_stereo(self, frame: StereoFrame) -> Landmarks:
         """Detect landmarks (``fusion.landmarks_from_frame``), apply and return them."""
@@ -343,9 +402,71 @@ class Mapper:
         self.add_landmarks(lm)
         return lm
 
+    def _grids(self) -> tuple:
+        low = () if self.low_band is None else (self.bayes_low, self.ds_low)
+        return (self.bayes_sonar, self.bayes_sift, self.ds_sonar, self.ds_sift, *low)
+
     def _certify(self, cells: np.ndarray) -> None:
-        for g in (self.bayes_sonar, self.bayes_sift, self.ds_sonar, self.ds_sift):
+        for g in self._grids():
             g.certify_free(cells)
+
+    def _low_share(self, grid, values: np.ndarray, window) -> np.ndarray:
+        """P(obstacle in the low band) per cell: ``values`` where it has a hit, else 0.
+
+        Cells the body certified free are 0 (the chassis swept the band there).
+        """
+        w = (slice(None), slice(None)) if window is None else check_window(window)
+        seen = grid._observed[w] & ~grid._certified[w]
+        return np.where(seen, values, np.float32(0.0)).astype(np.float32)
+
+    def low_layer(self, method: str = "bayes", window=None) -> np.ndarray | None:
+        """``(H, W)`` float32 P(obstacle under the sonar ring) by ``method``; None without a band.
+
+        ``"bayes"``: P(occupied) of ``bayes_low``; ``"ds"``: m_o of ``ds_low``;
+        0 in cells no landmark of the band hit and in cells the body
+        certified free. This is the share the fused maps add by the "either
+        band" rule, and what a guard reads to keep the chassis off obstacles
+        no echo shows (``planner.SafetyGuard.check(low_grid=...)``).
+        ``window=(rows, cols)``: that crop only.
+        """
+        if method not in _METHODS:
+            raise ValueError(f"method must be 'bayes' or 'ds', got {method!r}")
+        if self.low_band is None:
+            return None
+        if method == "bayes":
+            return self._low_share(self.bayes_low, self.bayes_low.prob(window), window)
+        w = (slice(None), slice(None)) if window is None else check_window(window)
+        return self._low_share(self.ds_low, self.ds_low.masses[w][..., 0], window)
+
+    def _with_low_bayes(self, p: np.ndarray, window) -> np.ndarray:
+        if self.low_band is None:
+            return p
+        q = self.low_layer("bayes", window)
+        hit = q > 0
+        if not hit.any():
+            return p
+        out = np.array(p, dtype=np.float32, copy=True)
+        ph, qh = p[hit].astype(np.float64), q[hit].astype(np.float64)
+        either = 1.0 - (1.0 - ph) * (1.0 - qh)
+        # Never past the grids' clamp on account of the low band (a rule such
+        # as T_o may already have put p there).
+        out[hit] = np.maximum(ph, np.minimum(either, self.bayes_low.p_max))
+        return out
+
+    def _with_low_ds(self, fused: tuple[np.ndarray, np.ndarray], window):
+        if self.low_band is None:
+            return fused
+        m, k = fused
+        q = self.low_layer("ds", window)
+        hit = q > 0
+        if not hit.any():
+            return fused
+        out = np.array(m, copy=True)
+        qh = q[hit].astype(np.float64)
+        o, e = m[hit][:, 0].astype(np.float64), m[hit][:, 1].astype(np.float64)
+        o2, e2 = 1.0 - (1.0 - o) * (1.0 - qh), e * (1.0 - qh)
+        out[hit] = np.stack([o2, e2, np.maximum(0.0, 1.0 - o2 - e2)], axis=1)
+        return out, k
 
     def add_footprint(self, pose, footprint) -> int:
         """Certify free the cells the robot's footprint fully covers at ``pose``, in all four grids.
@@ -419,9 +540,11 @@ class Mapper:
         bit for bit the same values (every rule is cell by cell).
         """
         if self.fusion.bayes == "t_o":
-            return bayes_fuse(self.bayes_sonar.prob(window), self.bayes_sift.prob(window),
-                              self.fusion.t_o)
-        return self._logodds_fused(window)
+            p = bayes_fuse(self.bayes_sonar.prob(window), self.bayes_sift.prob(window),
+                           self.fusion.t_o)
+        else:
+            p = self._logodds_fused(window)
+        return self._with_low_bayes(p, window)
 
     def _logodds_fused(self, window) -> np.ndarray:
         w = (slice(None), slice(None)) if window is None else check_window(window)
@@ -451,8 +574,8 @@ class Mapper:
             w = check_window(window)
             a, b = self.ds_sonar.masses[w], self.ds_sift.masses[w]
         if self.fusion.ds == "dempster":
-            return ds_combine(a, b)
-        return discounted_combine(a, b, self.fusion.alphas)
+            return self._with_low_ds(ds_combine(a, b), window)
+        return self._with_low_ds(discounted_combine(a, b, self.fusion.alphas), window)
 
     def layer(self, name: str, window=None) -> np.ndarray:
         """One entry of :meth:`maps`, computed alone (``window=(rows, cols)``: that crop only).
@@ -497,8 +620,9 @@ class Mapper:
         ``ds_sonar.conflict`` and ``ds_sift.conflict``).
         """
         ps, pf = self.bayes_sonar.prob(window), self.bayes_sift.prob(window)
-        fused = (bayes_fuse(ps, pf, self.fusion.t_o) if self.fusion.bayes == "t_o"
-                 else self._logodds_fused(window))
+        fused = self._with_low_bayes(bayes_fuse(ps, pf, self.fusion.t_o)
+                                     if self.fusion.bayes == "t_o" else self._logodds_fused(window),
+                                     window)
         return {
             "bayes_sonar": ps,
             "bayes_sift": pf,

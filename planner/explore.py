@@ -326,7 +326,8 @@ class FrontierExplorer:
 
     def command(self, pose, grid: np.ndarray, unknown: np.ndarray, *,
                 speed_limits: tuple[float, float],
-                scan: SonarScan | None = None) -> tuple[float, float]:
+                scan: SonarScan | None = None,
+                low_grid: np.ndarray | None = None) -> tuple[float, float]:
         """Return ``(v, ω)`` for the robot at ``pose`` on the current map; ``(0, 0)`` once done.
 
         Parameters
@@ -339,6 +340,9 @@ class FrontierExplorer:
         speed_limits : (v_max, w_max)
         scan : SonarScan, optional
             The latest scan, for the safety guard.
+        low_grid : (H, W) array, optional
+            Obstacles under the sonar ring (high = occupied), for the safety
+            guard (:meth:`planner.SafetyGuard.check`).
         """
         if self.done:
             return 0.0, 0.0
@@ -375,7 +379,8 @@ class FrontierExplorer:
         if self._guard is not None:
             vetoed = self._guard.check(pose, v, omega, speed_limits=speed_limits, scan=scan,
                                        grid=grid, spec=self.spec,
-                                       threshold=self.config.obstacle_threshold)
+                                       threshold=self.config.obstacle_threshold,
+                                       low_grid=low_grid)
             if vetoed is not None:
                 v, omega = vetoed
                 self._vetoes += 1

@@ -32,6 +32,18 @@ class FollowerConfig:
         Heading error (rad) above which the robot turns on the spot (v = 0).
     k_turn : float, default 2.0
         Gain of the turn-in-place rate, 1/s.
+    corner_tolerance : float or None, default None
+        Largest distance (m, > 0) the straight line from the robot to the
+        look-ahead point may pass from the path's vertices in between; the
+        look-ahead point is drawn in along the path until it does. Pure
+        pursuit steers for a point ``lookahead`` ahead, so at a corner it
+        cuts the inside by up to about ``lookahead · sin(turn / 2)``, which a
+        path planned with a few centimetres to spare does not allow. The
+        arc's own bulge (its sagitta, from the robot's heading) counts too,
+        and when even the nearest point is out of tolerance the robot turns
+        on the spot first. Each arc starts where the last left the robot, so
+        the robot keeps within about twice the tolerance of the path. None:
+        plain pure pursuit.
     """
 
     lookahead: float = 0.5
@@ -42,8 +54,15 @@ class FollowerConfig:
     min_v: float = 0.05
     turn_in_place: float = 1.0
     k_turn: float = 2.0
+    corner_tolerance: float | None = None
 
     def __post_init__(self) -> None:
+        if self.corner_tolerance is not None and not (
+                isinstance(self.corner_tolerance, int | float)
+                and not isinstance(self.corner_tolerance, bool)
+                and math.isfinite(self.corner_tolerance) and self.corner_tolerance > 0):
+            raise ValueError("FollowerConfig.corner_tolerance must be None or finite and > 0, "
+                             f"got {self.corner_tolerance!r}")
         for name in ("lookahead", "max_v", "max_omega", "goal_tolerance", "k_turn"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -150,6 +169,51 @@ class PathFollower:
         a = self.path[i]
         return a[0] + t * self._seg[i, 0], a[1] + t * self._seg[i, 1]
 
+    def _chord_gap(self, x: float, y: float, s_t: float, t) -> float:
+        """Largest distance of the path's vertices between here and ``s_t`` from the chord."""
+        i0 = int(np.searchsorted(self._cum, self._s, side="right"))
+        i1 = int(np.searchsorted(self._cum, s_t, side="left"))
+        if i1 <= i0:
+            return 0.0
+        pts = self.path[i0:i1]
+        dx, dy = t[0] - x, t[1] - y
+        L2 = dx * dx + dy * dy
+        if L2 <= _MIN_SEG * _MIN_SEG:
+            return float(np.hypot(pts[:, 0] - x, pts[:, 1] - y).max())
+        u = np.clip(((pts[:, 0] - x) * dx + (pts[:, 1] - y) * dy) / L2, 0.0, 1.0)
+        return float(np.hypot(pts[:, 0] - (x + u * dx), pts[:, 1] - (y + u * dy)).max())
+
+    def _off_path(self, x: float, y: float, th: float, s_t: float, t) -> float:
+        """How far the arc to ``t`` strays from the path: chord gap plus the arc's sagitta."""
+        dx, dy = t[0] - x, t[1] - y
+        alpha = abs(_wrap(math.atan2(dy, dx) - th))
+        sagitta = 0.5 * math.hypot(dx, dy) * math.tan(0.5 * min(alpha, 0.5 * math.pi))
+        return self._chord_gap(x, y, s_t, t) + sagitta
+
+    def _within_corner(self, x: float, y: float, th: float, s_t: float, t):
+        """Draw the look-ahead point in until its arc keeps ``corner_tolerance`` of the path.
+
+        Returns the point's arc length, the point, and whether its arc keeps
+        the tolerance (if not, even the nearest point is too far off the
+        heading, and the robot must turn on the spot first).
+        """
+        tol = float(self.config.corner_tolerance)
+        if self._off_path(x, y, th, s_t, t) <= tol:
+            return s_t, t, True
+        lo, hi = self._s, s_t
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            pm = self._point_at(mid)
+            if self._off_path(x, y, th, mid, pm) <= tol:
+                lo = mid
+            else:
+                hi = mid
+        # Not nearer than the tolerance itself: a point under the robot has
+        # no bearing to steer by.
+        lo = max(lo, min(self._s + tol, s_t))
+        pt = self._point_at(lo)
+        return lo, pt, self._off_path(x, y, th, lo, pt) <= tol
+
     def command(self, pose) -> tuple[float, float]:
         """``(v, omega)`` for the robot at ``pose = (x, y, θ)``; ``(0, 0)`` once reached."""
         q = np.asarray(pose, dtype=np.float64).reshape(-1)
@@ -164,13 +228,17 @@ class PathFollower:
             return 0.0, 0.0
         self._s = self._project(x, y)
         if self._cum[-1] - self._s <= cfg.lookahead or d_goal <= cfg.lookahead:
-            tx, ty = gx, gy
+            s_t, (tx, ty) = self._cum[-1], (gx, gy)
         else:
-            tx, ty = self._point_at(self._s + cfg.lookahead)
+            s_t = self._s + cfg.lookahead
+            tx, ty = self._point_at(s_t)
+        keeps = True
+        if cfg.corner_tolerance is not None:
+            s_t, (tx, ty), keeps = self._within_corner(x, y, th, s_t, (tx, ty))
         dx, dy = tx - x, ty - y
         dist = math.hypot(dx, dy)
         alpha = _wrap(math.atan2(dy, dx) - th)
-        if abs(alpha) > cfg.turn_in_place:
+        if abs(alpha) > cfg.turn_in_place or not keeps:
             omega = max(-cfg.max_omega, min(cfg.max_omega, cfg.k_turn * alpha))
             return 0.0, omega
         kappa = 2.0 * math.sin(alpha) / max(dist, 1e-9)

@@ -20,7 +20,11 @@ what only the map knows is the planner's business (its inflation). With
 ``GuardConfig.map_zone`` the cells a map calls occupied within that distance
 of the chassis count too (:func:`occupied_points_near`, half a cell nearer
 than their centres), and without a scan the map within 1 m stands in for it.
-Pure numpy: it works on a real robot's scans.
+What the ring cannot see at all, an obstacle lower than the transducers, comes
+as a second map (``low_grid``, e.g. ``fusion.Mapper.low_layer``: the stereo
+landmarks under the ring), read within :data:`LOW_ZONE` of the chassis, as
+nav2's collision monitor takes a point cloud cut to a height band beside its
+laser scan. Pure numpy: it works on a real robot's scans.
 """
 
 from __future__ import annotations
@@ -40,6 +44,9 @@ __all__ = [
     "occupied_points_near",
 ]
 
+#: Distance from the chassis (m) within which ``low_grid`` cells count: the
+#: same 1 m as a map standing in for a missing scan.
+LOW_ZONE = 1.0
 #: Points sampled across each sonar cone's arc by :func:`echo_arc_points`.
 ARC_SAMPLES = 5
 
@@ -181,6 +188,7 @@ class SafetyGuard:
             raise ValueError(f"box must be finite (x_min < x_max, y_min < y_max), got {box!r}")
         self.box = b
         self.config = config if config is not None else GuardConfig()
+        self._last: int | None = None
 
     def sweep(self, clearance, pose, v: float, omega: float) -> float:
         """Smallest ``clearance(pose)`` over the poses of ``(v, ω)`` held for the horizon."""
@@ -198,15 +206,22 @@ class SafetyGuard:
     def check(self, pose, v: float, omega: float, *, speed_limits: tuple[float, float],
               scan: SonarScan | None, grid: np.ndarray | None = None,
               spec: GridSpec | None = None,
-              threshold: float = 0.65) -> tuple[float, float] | None:
+              threshold: float = 0.65,
+              low_grid: np.ndarray | None = None) -> tuple[float, float] | None:
         """:meth:`filter` on the scan's echo arcs (and, with ``map_zone``, the map's cells).
 
         ``grid`` (high = occupied), ``spec`` and ``threshold`` give the map.
         It is read within ``config.map_zone`` of the chassis, and, when there
         is no scan (a caller without a range sensor), within 1 m: then the map
-        is the only evidence there is.
+        is the only evidence there is. ``low_grid`` (same geometry) holds the
+        obstacles under the ring, which no echo shows; its cells at or above
+        ``threshold`` within :data:`LOW_ZONE` of the chassis always count.
         """
         points = [(echo_arc_points(scan), 0.0)]
+        if low_grid is not None and spec is not None:
+            low = occupied_points_near(low_grid, spec, pose, radius=LOW_ZONE + 0.5,
+                                       threshold=threshold, box=self.box, within=LOW_ZONE)
+            points.append((low, 0.5 * spec.resolution))
         zone = self.config.map_zone
         if zone is None and scan is None:
             zone = 1.0
@@ -246,12 +261,25 @@ class SafetyGuard:
             return after < margin and after < now - 1e-6
 
         if not unsafe((v, omega)):
+            self._last = None
             return None
         v_max, w_max = speed_limits
         turn = math.copysign(max(abs(omega), self.config.min_turn_fraction * w_max),
                              omega if omega != 0 else 1.0)
         creep = self.config.creep_fraction * v_max
-        for cmd in ((0.0, turn), (creep, 0.0), (-creep, 0.0), (0.0, -turn)):
-            if not unsafe(cmd):
-                return cmd
+        options = [(0.0, turn), (creep, 0.0), (-creep, 0.0), (0.0, -turn)]
+        # A run of vetoes keeps the way it went while that stays safe: else
+        # creeping in and backing off alternate for ever beside an obstacle
+        # that refuses the turn, each undoing the other.
+        order = [0, 1, 2, 3] if self._last is None else [0, self._last] + [
+            k for k in (1, 2, 3) if k != self._last]
+        for k in order:
+            if not unsafe(options[k]):
+                self._last = k if k in (1, 2) else None
+                return options[k]
+        self._last = None
         return 0.0, 0.0
+
+    def reset(self) -> None:
+        """Forget the way the last run of vetoes went (a new path or episode)."""
+        self._last = None

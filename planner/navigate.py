@@ -172,6 +172,8 @@ class GoalNavigator:
         # The last field's distances to the goal (one Dijkstra per field and goal).
         self._to_goal_cache: tuple[PotentialField, np.ndarray] | None = None
         self.source = "none"
+        if getattr(self, "guard", None) is not None:
+            self.guard.reset()
 
     @property
     def field_config(self) -> FieldConfig:
@@ -182,7 +184,8 @@ class GoalNavigator:
 
     def command(self, pose, grid: np.ndarray, goal, *, speed_limits: tuple[float, float],
                 scan: SonarScan | None = None,
-                unknown: np.ndarray | None = None) -> tuple[float, float]:
+                unknown: np.ndarray | None = None,
+                low_grid: np.ndarray | None = None) -> tuple[float, float]:
         """Return ``(v, ω)`` for the robot at ``pose`` driving to ``goal`` on ``grid``.
 
         Parameters
@@ -197,6 +200,9 @@ class GoalNavigator:
         unknown : (H, W) bool, optional
             Cells whose state is unknown; default: within the field's
             ``unknown_band`` of ½.
+        low_grid : (H, W) array, optional
+            Obstacles under the sonar ring (high = occupied), for the safety
+            guard (:meth:`planner.SafetyGuard.check`).
         """
         pose = np.asarray(pose, dtype=np.float64)
         goal = (float(goal[0]), float(goal[1]))
@@ -215,7 +221,8 @@ class GoalNavigator:
             v, omega = 0.0, speed_limits[1]
         else:
             v, omega = self._follower.command(pose)
-        vetoed = self.guard_command(pose, v, omega, grid, speed_limits=speed_limits, scan=scan)
+        vetoed = self.guard_command(pose, v, omega, grid, speed_limits=speed_limits, scan=scan,
+                                    low_grid=low_grid)
         if vetoed is not None:
             v, omega = vetoed
             self._vetoes += 1
@@ -228,18 +235,21 @@ class GoalNavigator:
 
     def guard_command(self, pose, v: float, omega: float, grid: np.ndarray, *,
                       speed_limits: tuple[float, float],
-                      scan: SonarScan | None = None) -> tuple[float, float] | None:
+                      scan: SonarScan | None = None,
+                      low_grid: np.ndarray | None = None) -> tuple[float, float] | None:
         """Return the safety guard's replacement for ``(v, ω)``, or None when it stands.
 
         The scan's echo arcs (and the map's occupied cells near the chassis
         when the guard's ``map_zone`` is set) against the footprint swept along
-        the command (:class:`planner.SafetyGuard`).
+        the command (:class:`planner.SafetyGuard`), and ``low_grid``'s
+        obstacles under the sonar ring.
         """
         if self.guard is None:
             return None
         return self.guard.check(pose, v, omega, speed_limits=speed_limits, scan=scan,
                                 grid=grid, spec=self.spec,
-                                threshold=float(self.field_config.obstacle_threshold))
+                                threshold=float(self.field_config.obstacle_threshold),
+                                low_grid=low_grid)
 
     # -------------------------------------------------------------- planning
 

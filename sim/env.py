@@ -298,6 +298,8 @@ class OfficeNavEnv(gym.Env):
     | ``scene``             | "office"   | "office", a family (new layout each reset), path |
     | ``fusion``            | "bayes"    | map observed and planned on: "bayes" or "ds"     |
     | ``use_sift``          | True       | SIFT stereo landmarks into both maps             |
+    | ``low_band``          | True       | landmarks below the sonar ring kept as obstacles |
+    |                       |            | the sonar cannot clear (``World.low_band``)      |
     | ``stereo_every``      | 1          | a stereo frame every k ≥ 1 steps (with SIFT)     |
     | ``camera_obs``        | False      | "left"/"right" images (rendered every step)      |
     | ``map_size``          | 64         | side of the egocentric crop, cells (≥ 2)         |
@@ -339,6 +341,7 @@ class OfficeNavEnv(gym.Env):
         *,
         fusion: str = "bayes",
         use_sift: bool = True,
+        low_band: bool = True,
         stereo_every: int = 1,
         camera_obs: bool = False,
         map_size: int = 64,
@@ -385,6 +388,7 @@ class OfficeNavEnv(gym.Env):
         self._scene = str(scene)
         self._fusion = fusion
         self._use_sift = bool(use_sift)
+        self._low_band = bool(low_band)
         self._stereo_every = _check_int("stereo_every", stereo_every, low=1)
         self._camera_obs = bool(camera_obs)
         self._map_size = _check_int("map_size", map_size, low=2)
@@ -500,6 +504,8 @@ class OfficeNavEnv(gym.Env):
         self._truth, self._spec = grid.truth, grid.spec
         self._goal = goal
         kw = {} if self._t_o is None else {"t_o": self._t_o}
+        if self._low_band:
+            kw["low_band"] = world.low_band
         self._mapper = fusion.Mapper(grid.spec, sonar_model=self._sonar_model, **kw)
         self._steps = 0
         self._episode += 1
@@ -679,6 +685,16 @@ class OfficeNavEnv(gym.Env):
             m.setflags(write=False)
             self._map_cache = (self._steps, m)
         return self._map_cache[1]
+
+    def low_map(self) -> np.ndarray | None:
+        """Return the obstacles under the sonar ring on the selected method's terms, or None.
+
+        ``fusion.Mapper.low_layer`` of the episode's mapper for ``fusion``
+        (None with ``low_band=False``): what the autopilot's guard reads
+        beside the echoes.
+        """
+        self._check_episode("low_map")
+        return self._mapper.low_layer(self._fusion)
 
     def map_window(self, rows: slice, cols: slice) -> np.ndarray:
         """Return the selected fused map over ``grid[rows, cols]``, float32 in [0, 1].

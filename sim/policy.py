@@ -57,7 +57,11 @@ class PotentialFieldPolicy:
         Planner settings; default: ``PlannerConfig()`` (escape on) with the
         field's ``robot_radius`` set to the env's ``robot_radius``.
     follower_config : planner.FollowerConfig, optional
-        Path-follower settings; default: the follower's defaults.
+        Path-follower settings; default: the follower's defaults with the
+        env's speed limits (``env.speed_limits``, the robot's top speed and
+        turn rate) as ``max_v`` and ``max_omega``. The follower's own 0.5 m/s
+        default is two thirds of the built-in robot's top speed, and drives
+        that run through a maze and back ran out of the ids' 500 steps.
     lookahead : float, default 2.0
         Metres of path ahead checked for new obstacles every step.
     tight_factor : float, default 0.75
@@ -171,11 +175,15 @@ class PotentialFieldPolicy:
             footprint = None
             if self.guard_margin is not None and env.world is not None:
                 footprint = env.world.robot_footprint
+            follower = self.follower_config
+            if follower is None:
+                v_max, w_max = env.speed_limits
+                follower = planner.FollowerConfig(max_v=float(v_max), max_omega=float(w_max))
             self._navigator = planner.GoalNavigator(
                 env.map_spec, self.nav_config, footprint=footprint,
                 guard_config=planner.GuardConfig(margin=self.guard_margin or 0.0,
                                                  horizon=self.guard_horizon),
-                follower_config=self.follower_config)
+                follower_config=follower)
         return self._navigator
 
     def __call__(self, obs=None) -> np.ndarray:
@@ -187,7 +195,8 @@ class PotentialFieldPolicy:
         nav = self._nav()
         v_max, w_max = env.speed_limits
         v, omega = nav.command(env.pose(), env.current_map(), env.goal,
-                               speed_limits=env.speed_limits, scan=env.last_scan)
+                               speed_limits=env.speed_limits, scan=env.last_scan,
+                               low_grid=self._low_grid())
         env.planned_path = None if nav.path is None else nav.path.copy()
         return np.clip(np.array([v / v_max, omega / w_max], dtype=np.float32), -1.0, 1.0)
 
@@ -196,11 +205,19 @@ class PotentialFieldPolicy:
 
         The latest scan's echo arcs against the chassis footprint
         (``World.robot_footprint``) swept along the command
-        (:meth:`planner.GoalNavigator.guard_command`); the map's obstacles are
-        the planner's to keep clear of.
+        (:meth:`planner.GoalNavigator.guard_command`), and the obstacles under
+        the ring that the env's stereo mapped (``env.low_map()``); the rest of
+        the map is the planner's to keep clear of.
         """
         if self.guard_margin is None or self.env.world is None:
             return None
         return self._nav().guard_command(pose, v, omega, self.env.current_map(),
                                          speed_limits=self.env.speed_limits,
-                                         scan=self.env.last_scan)
+                                         scan=self.env.last_scan, low_grid=self._low_grid())
+
+    def _low_grid(self):
+        # The guard's second source: obstacles under the ring (None when the
+        # guard is off or the env maps no low band).
+        if self.guard_margin is None or self.env.world is None:
+            return None
+        return self.env.low_map()

@@ -608,6 +608,20 @@ class World:
             time=self.time,
         )
 
+    @property
+    def low_band(self) -> tuple[float, float]:
+        """Heights (m, world z) of the obstacle band below the sonar ring: ``[h − b, h)``.
+
+        ``h`` is the ring's height and ``b`` the ``truth_band`` half-height:
+        the band of heights in which a static geom is an obstacle for the
+        robot's body. The ring's cones lie in its plane (one horizontal fan by
+        default), so a geom that ends below ``h`` (a low box, a step) gives no
+        echo at any range. ``fusion.Mapper(low_band=...)`` takes the stereo
+        landmarks in this band as evidence the sonar cannot clear.
+        """
+        h = self._floor_z + self.config.sonar_height
+        return (h - self.config.truth_band, h)
+
     # ----------------------------------------------------------------- ground truth
 
     def ground_truth(self, resolution: float = 0.05) -> tuple[np.ndarray, GridSpec]:

@@ -154,6 +154,11 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                         "support) and P(occupied | range, distance before the landmark) "
                         "measured by sonarsift calibrate; the table ships with the package) "
                         "(default: the preset's, calibrated; docs/model.md)")
+    p.add_argument("--low-band", choices=("on", "off"), default=None,
+                   help="on: map the stereo landmarks under the sonar ring as obstacles "
+                                  "the sonar cannot clear, and guard the chassis against them; "
+                                  "off: the paper's two sensor grids only (default: the "
+                                  "preset's, on; docs/fusion.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -305,9 +310,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _fusion_kwargs(a) -> dict:
-    return {"bayes_fusion": a.bayes_fusion, "ds_fusion": a.ds_fusion,
-            "reliability": a.reliability, "sonar_model": getattr(a, "sonar_model", None),
-            "sift_model": getattr(a, "sift_model", None)}
+    out = {"bayes_fusion": a.bayes_fusion, "ds_fusion": a.ds_fusion,
+           "reliability": a.reliability, "sonar_model": getattr(a, "sonar_model", None),
+           "sift_model": getattr(a, "sift_model", None)}
+    if hasattr(a, "low_band"):
+        out["low_band"] = _on_off(a.low_band)
+    return out
+
+
+def _on_off(v: str | None) -> bool | None:
+    return None if v is None else v == "on"
 
 
 def _cmd_reproduce(a) -> int:
@@ -436,7 +448,8 @@ def _cmd_record(a) -> int:
         raise ValueError(f"--seed must be >= 0, got {a.seed}")
     res = record(a.out, scene=a.scene, start=a.start, seed=a.seed, preset=a.preset,
                  images=a.images, no_echo=a.no_echo, format=a.format, survey=a.survey,
-                 sonar_model=a.sonar_model, sift_model=a.sift_model)
+                 sonar_model=a.sonar_model, sift_model=a.sift_model,
+                 low_band=_on_off(a.low_band))
     print(f"wrote {res['path']} ({res['n_scans']} scans, {res['n_frames']} stereo frames)")
     return 0
 

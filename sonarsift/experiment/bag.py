@@ -155,7 +155,7 @@ class SensorTap:
 def record_bag(out: str, *, scene: str = "office", start=None, seed: int = 0,
                preset: str = "fast", progress: bool = True, no_echo: str | None = None,
                survey: str | None = None, sonar_model: str | None = None,
-               sift_model: str | None = None) -> dict:
+               sift_model: str | None = None, low_band: bool | None = None) -> dict:
     """Drive the survey and write it to the ROS 2 bag folder ``out`` (MCAP storage).
 
     The stereo images are always kept: a bag carries images, not landmarks,
@@ -171,7 +171,7 @@ def record_bag(out: str, *, scene: str = "office", start=None, seed: int = 0,
     from .survey import get_preset, make_survey_world, run_survey
 
     pre = get_preset(preset, no_echo=no_echo, survey=survey, sonar_model=sonar_model,
-                     sift_model=sift_model)
+                     sift_model=sift_model, low_band=low_band)
     out = os.fspath(out)
     if os.path.lexists(out):
         # Checked before the drive too, so a survey is not run for nothing.

@@ -27,7 +27,8 @@ RECORD_FORMATS = ("npz", "rosbag2")
 def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
            preset: str = "fast", images: bool = False, progress: bool = True,
            no_echo: str | None = None, format: str = "npz", survey: str | None = None,
-           sonar_model: str | None = None, sift_model: str | None = None) -> dict:
+           sonar_model: str | None = None, sift_model: str | None = None,
+           low_band: bool | None = None) -> dict:
     """Drive the survey and save it to ``out`` (an ``.npz``).
 
     With ``format="rosbag2"``, ``out`` is a ROS 2 bag folder to create instead
@@ -49,7 +50,7 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
     from .survey import get_preset, make_survey_world, run_survey
 
     pre = get_preset(preset, no_echo=no_echo, survey=survey, sonar_model=sonar_model,
-                     sift_model=sift_model)
+                     sift_model=sift_model, low_band=low_band)
     out = os.fspath(out)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
@@ -60,7 +61,8 @@ def record(out: str, *, scene: str = "office", start=None, seed: int = 0,
 
         return record_bag(out, scene=scene, start=start, seed=seed, preset=preset,
                           progress=progress, no_echo=no_echo, survey=survey,
-                          sonar_model=sonar_model, sift_model=sift_model)
+                          sonar_model=sonar_model, sift_model=sift_model,
+                          low_band=low_band)
     if os.path.isdir(out):
         raise ValueError(f"recording path {out!r} is a folder; give a file name such as run.npz")
     check_writable(os.path.dirname(os.path.abspath(out)))
@@ -218,6 +220,11 @@ def mapper_kwargs_from_settings(settings: dict, *, source=None) -> dict:
         if kwargs.pop("t_o", kwargs["fusion"].t_o) != kwargs["fusion"].t_o:
             raise ValueError(f"{where}settings 'mapper.t_o' {m['t_o']!r} differs from "
                              f"'mapper.fusion.t_o' {kwargs['fusion'].t_o!r}")
+    if "low_band" in m:
+        try:
+            kwargs["low_band"] = fusion.check_low_band(m["low_band"])
+        except ValueError as exc:
+            raise ValueError(f"{where}settings 'mapper.low_band': {exc}") from None
     for key, cls in (("sonar_model", fusion.SonarModel), ("sift_model", fusion.SiftModel),
                      ("stereo_config", fusion.StereoConfig)):
         if key not in m:

@@ -56,7 +56,8 @@ def paper_claims(mapper, maps: dict, scores: dict, truth: np.ndarray) -> tuple[d
 
 
 #: The paper's pipeline: its inverse models and its fusion rules.
-PAPER_PIPELINE = {"sonar_inverse": "paper", "sift_inverse": "paper", "bayes_fusion": "t_o",
+PAPER_PIPELINE = {"sonar_inverse": "paper", "sift_inverse": "paper", "low_band": False,
+                  "bayes_fusion": "t_o",
                   "ds_fusion": "dempster"}
 
 
@@ -106,6 +107,7 @@ def reproduce(
     reliability: tuple[float, float] | None = None,
     sonar_model: str | None = None,
     sift_model: str | None = None,
+    low_band: bool | None = None,
 ) -> dict:
     """Run the experiment and write every output into ``out``.
 
@@ -142,6 +144,9 @@ def reproduce(
     sift_model : {"paper", "calibrated"}, optional
         The SIFT landmark inverse model (``Preset.sift_inverse``); the
         preset's by default.
+    low_band : bool, optional
+        Map the landmarks under the sonar ring apart (``Preset.low_band``);
+        the preset's by default.
 
     Returns
     -------
@@ -166,7 +171,7 @@ def reproduce(
 
     pre = get_preset(preset, no_echo=no_echo, survey=survey, bayes_fusion=bayes_fusion,
                      ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model,
-                     sift_model=sift_model)
+                     sift_model=sift_model, low_band=low_band)
     t0 = time.perf_counter()
     # Build the world first: an unknown scene or a bad start fails before anything is written.
     world = make_survey_world(scene, seed=seed, start=start, preset=pre)

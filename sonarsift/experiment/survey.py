@@ -144,6 +144,11 @@ class Preset:
         The SIFT landmark inverse model (``fusion.SiftModel.inverse``): the
         measured table that ships with the package (the default), or the
         assumed footprint and free-ray weights of ``fusion.StereoConfig``.
+    low_band : bool
+        Map the stereo landmarks under the sonar ring (``World.low_band``)
+        as obstacles the sonar cannot clear (``fusion.Mapper(low_band=...)``),
+        and let the safety guard read them (default True; the paper's
+        pipeline has no such grids).
     """
 
     name: str
@@ -166,6 +171,7 @@ class Preset:
     reliability: tuple[float, float] = (1.0, 1.0)
     sonar_inverse: str = "calibrated"
     sift_inverse: str = "calibrated"
+    low_band: bool = True
 
     def __post_init__(self) -> None:
         from ..fusion.sonar import INVERSE_MODELS
@@ -244,14 +250,16 @@ PRESETS: dict[str, Preset] = {
 def get_preset(name: str, *, no_echo: str | None = None, survey: str | None = None,
                bayes_fusion: str | None = None, ds_fusion: str | None = None,
                reliability: tuple[float, float] | None = None,
-               sonar_model: str | None = None, sift_model: str | None = None) -> Preset:
+               sonar_model: str | None = None, sift_model: str | None = None,
+               low_band: bool | None = None) -> Preset:
     """Return the preset called ``name`` (``ValueError`` naming the choices otherwise).
 
     ``no_echo`` overrides the preset's no-echo rule (``"skip"`` or ``"free"``),
     ``survey`` its survey mode (:data:`SURVEY_MODES`), ``bayes_fusion``,
     ``ds_fusion`` and ``reliability`` its fusion rules, ``sonar_model`` and
     ``sift_model`` its inverse models (``"paper"`` or ``"calibrated"``; see
-    :class:`Preset`).
+    :class:`Preset`), ``low_band`` whether the landmarks under the sonar
+    ring are mapped apart.
     """
     try:
         pre = PRESETS[name]
@@ -261,7 +269,9 @@ def get_preset(name: str, *, no_echo: str | None = None, survey: str | None = No
                                  ("bayes_fusion", bayes_fusion), ("ds_fusion", ds_fusion),
                                  ("reliability", reliability),
                                  ("sonar_inverse", sonar_model),
-                                 ("sift_inverse", sift_model)) if v is not None}
+                                 ("sift_inverse", sift_model),
+                                 ("low_band", None if low_band is None else bool(low_band)))
+               if v is not None}
     return dataclasses.replace(pre, **changes) if changes else pre
 
 
@@ -422,6 +432,8 @@ def mapper_settings(mapper) -> dict:
             out[name] = obj.to_dict()
         elif obj is not None and dataclasses.is_dataclass(obj):
             out[name] = {k: _jsonable(v) for k, v in dataclasses.asdict(obj).items()}
+    if getattr(mapper, "low_band", None) is not None:
+        out["low_band"] = [float(v) for v in mapper.low_band]
     return out
 
 
@@ -587,7 +599,8 @@ def run_survey(
     # env's (defaults) with this run's no-echo rule, so the env and the
     # benchmarks map alike.
     mapper = fusion.Mapper(spec, sonar_model=preset.sonar_model(),
-                           sift_model=preset.sift_model(), fusion=preset.fusion_config())
+                           sift_model=preset.sift_model(), fusion=preset.fusion_config(),
+                           low_band=world.low_band if preset.low_band else None)
     if not explore:
         follower = planner.PathFollower(np.asarray(route, dtype=np.float64))
         explorer = None
@@ -639,7 +652,7 @@ def run_survey(
             else:
                 live, unknown = steering_map(mapper)
                 v, omega = explorer.command(pose, live, unknown, speed_limits=speed_limits,
-                                            scan=scan)
+                                            scan=scan, low_grid=mapper.low_layer("ds"))
             world.step(float(v), float(omega), duration=preset.control_dt)
             collided = collided or bool(world.collided())
             step += 1
@@ -718,7 +731,14 @@ class DriveResult:
 
 def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
                preset: Preset) -> DriveResult:
-    """Drive ``path`` from ``start`` with the PathFollower; record any collision."""
+    """Drive ``path`` from ``start`` with the PathFollower; record any collision.
+
+    :func:`plan_radius` leaves half a map cell beyond the half-width, and
+    plain pure pursuit cuts a corner by several centimetres more. With
+    ``FollowerConfig.corner_tolerance`` t the robot stays within about 2t
+    of the path (the next arc starts from where the last one left it;
+    tests/planner/test_follower.py), so t is a quarter cell.
+    """
     from .. import planner
 
     path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
@@ -726,7 +746,8 @@ def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
     traj = [tuple(float(v) for v in world.pose())]
     if len(path) < 2:
         return DriveResult(False, False, np.asarray(traj), 0.0)
-    follower = planner.PathFollower(path)
+    follower = planner.PathFollower(
+        path, planner.FollowerConfig(corner_tolerance=0.25 * float(preset.resolution)))
     collision = False
     n_steps = math.ceil(preset.max_drive_s / preset.control_dt)
     for _ in range(n_steps):
@@ -859,7 +880,8 @@ def drive_closed_loop(world, mapper, method: str, start, goal, preset: Preset, *
             mapper.add_stereo(world.stereo())
         mapper.add_footprint(pose, outline)
         grid = mapper.planning_map(CLOSED_LOOP_MAPS[method])
-        v, omega = nav.command(pose, grid, goal, speed_limits=limits, scan=scan)
+        v, omega = nav.command(pose, grid, goal, speed_limits=limits, scan=scan,
+                               low_grid=mapper.low_layer(method))
         world.step(float(v), float(omega), duration=preset.control_dt)
         collision = collision or bool(world.collided())
         traj.append(tuple(float(v) for v in world.pose()))

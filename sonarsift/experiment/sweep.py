@@ -156,7 +156,7 @@ def run_task(task: dict) -> dict:
 #: where a task or manifest names none of them. Every task written now names
 #: them all; one that does not predates them and ran the paper's pipeline
 #: (its inverse models and T_o rule), whatever the presets' defaults are now.
-TASK_DEFAULTS = {"bayes_fusion": "t_o", "ds_fusion": "dempster", "t_o": 0.9,
+TASK_DEFAULTS = {"bayes_fusion": "t_o", "ds_fusion": "dempster", "t_o": 0.9, "low_band": False,
                  "reliability": [1.0, 1.0], "sonar_inverse": "paper",
                  "sift_inverse": "paper"}
 
@@ -516,6 +516,7 @@ def bench(
     reliability: tuple[float, float] | None = None,
     sonar_model: str | None = None,
     sift_model: str | None = None,
+    low_band: bool | None = None,
 ) -> dict:
     """Run (or resume) the sweep and write results, summary and plots into ``out``.
 
@@ -523,7 +524,7 @@ def bench(
     ``"random"`` offices, ``"corridor"``, ...), layout seed = scene index;
     ``no_echo``, ``survey``, the fusion settings ``bayes_fusion``,
     ``ds_fusion``, ``reliability`` and the inverse models ``sonar_model``,
-    ``sift_model`` override the preset's. Whatever the
+    ``sift_model`` and ``low_band`` override the preset's. Whatever the
     rules of the rows, each task also scores the fused maps under every
     rule (``info.fusion_rules``, summarised in ``summary["fusion_rules"]``).
 
@@ -561,7 +562,7 @@ def bench(
                          f"got {family!r}")
     pre = get_preset(preset, no_echo=no_echo, survey=survey, bayes_fusion=bayes_fusion,
                      ds_fusion=ds_fusion, reliability=reliability, sonar_model=sonar_model,
-                     sift_model=sift_model)
+                     sift_model=sift_model, low_band=low_band)
     settings = _settings(pre, family)
     _open_results(out, settings)
     done = _load_done(out, settings["preset"])

@@ -131,6 +131,14 @@ def test_an_old_recordings_sonar_geometry_in_the_model_settings_is_ignored():
         assert kwargs == {"sonar_model": fusion.SonarModel(**inverse)}
 
 
+@pytest.mark.parametrize("band", [[0.2, 0.1], ["low", 0.2], [0.1], 0.15, [0.1, None]])
+def test_a_recorded_low_band_that_is_no_band_is_refused_naming_the_key(band):
+    with pytest.raises(ValueError, match=r"rec\.npz: settings 'mapper\.low_band'"):
+        mapper_kwargs_from_settings({"mapper": {"low_band": band}}, source="rec.npz")
+    assert mapper_kwargs_from_settings({"mapper": {"low_band": [0.1, 0.2]}}) == {
+        "low_band": (0.1, 0.2)}
+
+
 @pytest.mark.parametrize("value", ["1e-5", "inf", "-1", "0", "nan"])
 def test_map_with_an_impossible_resolution_is_one_line(cli, mapped, value):
     _, rec, out = mapped

@@ -39,8 +39,9 @@ def test_replay_equals_live_mapping(recorded):
     assert spec == survey.spec
     footprint = footprint_from_settings(rec.settings)
     assert footprint is not None  # the survey marked its track free: replay must too
-    replayed = fusion.replay(rec, spec, footprint=footprint,
-                             **mapper_kwargs_from_settings(rec.settings))
+    kwargs = mapper_kwargs_from_settings(rec.settings)
+    assert kwargs["low_band"] == survey.mapper.low_band  # the band's grids are rebuilt too
+    replayed = fusion.replay(rec, spec, footprint=footprint, **kwargs)
     live = survey.mapper.maps()
     again = replayed.maps()
     assert set(live) == set(again)

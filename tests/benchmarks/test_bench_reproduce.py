@@ -92,7 +92,8 @@ def test_ds_fused_map_beats_sonar_only_on_brier(fast_run):
 
 def test_a_paper_pipeline_run_reports_nothing_beside_it(cli, tmp_path):
     rc, _, err = cli("reproduce", "--preset", "tiny", "--sonar-model", "paper",
-                     "--sift-model", "paper", "--bayes-fusion", "t_o", "--out", str(tmp_path))
+                     "--sift-model", "paper", "--bayes-fusion", "t_o", "--low-band", "off",
+                     "--out", str(tmp_path))
     assert rc == 0, err
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["paper_model"] is None

@@ -271,7 +271,7 @@ def test_bench_resumes_a_folder_from_before_the_fusion_settings(cli, tmp_path, n
     _one_run_error(rc, err, "other settings", "bayes_fusion")
     assert snapshot(d) == before
     rc, out, err = _bench(cli, d, "--sonar-model", "paper", "--sift-model", "paper",
-                          "--bayes-fusion", "t_o")
+                          "--bayes-fusion", "t_o", "--low-band", "off")
     assert rc == 0, err
     assert "0 tasks run, 3 already done" in out
     summary = json.loads((d / "summary.json").read_text())
@@ -281,7 +281,7 @@ def test_bench_resumes_a_folder_from_before_the_fusion_settings(cli, tmp_path, n
     # Other rules than the ones it was run with: refused, nothing changed.
     before = snapshot(d)
     rc, _, err = _bench(cli, d, "--sonar-model", "paper", "--sift-model", "paper",
-                        "--bayes-fusion", "logodds")
+                        "--bayes-fusion", "logodds", "--low-band", "off")
     _one_run_error(rc, err, "other settings", "bayes_fusion")
     assert snapshot(d) == before
 

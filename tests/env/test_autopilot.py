@@ -94,6 +94,9 @@ class _GuardEnv:
     def current_map(self):
         return self._grid
 
+    def low_map(self):
+        return None  # nothing mapped under the ring
+
     def pose(self):
         return np.zeros(3)
 

@@ -407,3 +407,24 @@ def test_default_robot_radius_is_the_chassis_circumscribed_radius():
     env = gym.make("sonarsift/OfficeNav-v0")
     assert env.unwrapped.robot_radius == pytest.approx(sim.robot_geometry().circumscribed_radius)
     env.close()
+
+
+def test_low_map_follows_the_low_band_switch():
+    # Without stereo nothing is mapped under the ring: zeros of the map's
+    # shape with the band (the default), None without it; the band is the
+    # world's: from the ground-truth band's lower edge up to the ring.
+    env = make(use_sift=False)
+    env.reset(seed=3)
+    base = env.unwrapped
+    low = base.low_map()
+    assert low.shape == base.map_spec.shape
+    assert not low.any()
+    cfg = base.world.config
+    assert base.mapper.low_band == pytest.approx(
+        (cfg.sonar_height - cfg.truth_band, cfg.sonar_height))
+    env.close()
+    env = make(use_sift=False, low_band=False)
+    env.reset(seed=3)
+    assert env.unwrapped.low_map() is None
+    assert env.unwrapped.mapper.low_band is None
+    env.close()

@@ -108,3 +108,59 @@ def test_sub_nanometre_segment():
     assert math.isfinite(w)
     simulate(fol, (0.0, 0.0, 0.0))
     assert fol.reached
+
+
+def _polyline_distance(points, path):
+    """Exact distance of each point from the polyline ``path``."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    L2 = (d**2).sum(1).clip(1e-18)
+    t = (((points[:, None, :] - a[None]) * d[None]).sum(-1) / L2).clip(0.0, 1.0)
+    q = a[None] + t[..., None] * d[None]
+    return np.hypot(*(points[:, None, :] - q).transpose(2, 0, 1)).min(1)
+
+
+def _random_polylines(n, seed):
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        pts, th = [np.zeros(2)], 0.0
+        for i in range(int(rng.integers(2, 5))):
+            if i:
+                th += rng.uniform(-2.6, 2.6)  # turns up to 150 degrees
+            pts.append(pts[-1] + rng.uniform(0.5, 2.5) * np.array([math.cos(th), math.sin(th)]))
+        path = np.array(pts)
+        if np.hypot(*path[-1]) > 0.5:  # the goal is not where the robot starts
+            out.append(path)
+    return out
+
+
+@pytest.mark.parametrize("tol", [0.0125, 0.025])
+def test_a_corner_tolerance_keeps_the_robot_near_the_path_at_every_corner(tol):
+    # Each arc keeps the tolerance from where the robot is; the next starts
+    # from where the last left it, so the bound is about twice the tolerance
+    # (plus part of one integration step, 0.025 m at full speed).
+    worst = []
+    for path in _random_polylines(40, seed=7):
+        fol = PathFollower(path, FollowerConfig(corner_tolerance=tol))
+        poses, _ = simulate(fol, (0.0, 0.0, 0.0))
+        assert fol.reached
+        worst.append(_polyline_distance(poses[:, :2], path).max())
+    assert max(worst) <= 2 * tol + 0.01
+
+
+def test_plain_pure_pursuit_cuts_those_corners():
+    # The same paths without the tolerance: the look-ahead cuts corners by
+    # far more than the bound above, on nearly every path.
+    worst = []
+    for path in _random_polylines(40, seed=7):
+        fol = PathFollower(path, FollowerConfig())
+        poses, _ = simulate(fol, (0.0, 0.0, 0.0))
+        worst.append(_polyline_distance(poses[:, :2], path).max())
+    assert np.mean(np.array(worst) > 2 * 0.025 + 0.01) >= 0.9
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, math.nan, math.inf, True])
+def test_corner_tolerance_is_checked(bad):
+    with pytest.raises(ValueError, match="corner_tolerance"):
+        FollowerConfig(corner_tolerance=bad)

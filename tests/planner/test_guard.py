@@ -177,6 +177,53 @@ def test_check_reads_the_map_only_within_its_zone():
     assert check(0.2, [0.33]) is not None
 
 
+def test_the_low_grid_stops_the_robot_where_no_echo_does():
+    # An obstacle under the ring: no echo near (one reading 4 m behind), the
+    # low grid's cell 0.05 m ahead of the front face. Read within LOW_ZONE
+    # whatever map_zone says; a cell 1.3 m ahead is beyond it.
+    spec = GridSpec((-2.0, -2.0), 0.02, (200, 200))
+    scan = _scan([4.0], [math.pi])
+
+    def check(x):
+        low = np.zeros(spec.shape, np.float32)
+        low[spec.world_to_cell(x, 0.0)] = 0.9
+        return SafetyGuard(BOX).check(POSE, 0.5, 0.0, speed_limits=LIMITS, scan=scan,
+                                      grid=np.zeros(spec.shape, np.float32), spec=spec,
+                                      low_grid=low)
+
+    assert check(0.25) is not None
+    assert check(1.5) is None
+    assert SafetyGuard(BOX).check(POSE, 0.5, 0.0, speed_limits=LIMITS, scan=scan,
+                                  grid=np.zeros(spec.shape, np.float32), spec=spec) is None
+
+
+def test_a_run_of_vetoes_keeps_backing_off_rather_than_rocking():
+    # Side point (0, 0.16), 0.01 m off the left face: the commanded left turn
+    # swings the front-left corner into it. With a second point 0.01 m ahead
+    # of the front face creeping is unsafe too, so the guard backs off. With
+    # the side point alone both creeping and backing off are safe; a fresh
+    # guard creeps (first in its order), but one that is backing off keeps
+    # backing off, or creep and back-off would undo each other step after
+    # step. A command that stands ends the run.
+    side, ahead = (0.0, 0.16), (0.21, 0.0)
+    creep = 0.25 * LIMITS[0]
+
+    def veto(guard, pts, omega=1.0):
+        return guard.filter(POSE, 0.0, omega, speed_limits=LIMITS,
+                            points=[(np.array(pts, float), 0.0)])
+
+    assert veto(SafetyGuard(BOX), [side]) == (creep, 0.0)
+    g = SafetyGuard(BOX)
+    assert veto(g, [side, ahead]) == (-creep, 0.0)
+    assert veto(g, [side]) == (-creep, 0.0)
+    assert veto(g, [side], omega=0.0) is None  # standing still is safe: the run ends
+    assert veto(g, [side]) == (creep, 0.0)
+    g.reset()
+    veto(g, [side, ahead])
+    g.reset()
+    assert veto(g, [side]) == (creep, 0.0)
+
+
 @pytest.mark.parametrize("bad", [dict(margin=-0.1), dict(horizon=0.0), dict(step=math.nan),
                                  dict(creep_fraction=0.0), dict(min_turn_fraction=2.0),
                                  dict(map_zone=-0.1), dict(map_zone=math.inf),

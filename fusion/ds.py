@@ -12,6 +12,7 @@ import numpy as np
 from .bayes import (
     FOOTPRINT_ERROR,
     P_MAX,
+    P_MIN,
     EvidenceGrid,
     certified_bound,
     check_cells,
@@ -28,7 +29,7 @@ __all__ = ["DSGrid"]
 
 
 @cached_njit
-def _ds_sequence_kernel(m, kk, obs, cert, index, phi_o, phi_e, cap):
+def _ds_sequence_kernel(m, kk, obs, cert, index, phi_o, phi_e, cap, p_min, p_max):
     """Dempster's rule, eqs. (11)–(12) corrected, grid G with each sensor mass S in turn.
 
     ``m`` is the flat ``(3N,)`` mass array, ``index`` flat cell indices. The
@@ -41,7 +42,9 @@ def _ds_sequence_kernel(m, kk, obs, cert, index, phi_o, phi_e, cap):
     from the stored float32 masses) above ``cap`` is dropped the same way.
     The cell update is written out in the loop: as a separate function with
     this many array arguments numba does not inline it, and the call costs
-    about three times the update.
+    about three times the update. **Clamp**: outside certified cells the
+    result's BetP is kept within ``[p_min, p_max]`` by moving singleton mass
+    to ignorance (``DSGrid`` docstring).
     """
     for k in range(index.shape[0]):
         q = index[k]
@@ -64,8 +67,17 @@ def _ds_sequence_kernel(m, kk, obs, cert, index, phi_o, phi_e, cap):
         mu = nu / tot
         if cert[q] and np.float32(mo) + np.float32(0.5) * np.float32(mu) > cap:
             continue
+        me = ne / tot
+        if not cert[q]:
+            bet = mo + 0.5 * mu
+            if bet > p_max:
+                mo = 2.0 * p_max - 1.0 + me
+                mu = 1.0 - me - mo
+            elif bet < p_min:
+                me = 1.0 - 2.0 * p_min + mo
+                mu = 1.0 - mo - me
         m[3 * q] = mo
-        m[3 * q + 1] = ne / tot
+        m[3 * q + 1] = me
         m[3 * q + 2] = mu
 
 
@@ -131,6 +143,17 @@ class DSGrid(EvidenceGrid):
     rule instead (see there and docs/fusion.md for why the two differ).
     Vacuous sensor masses (Φ = 0) are the identity.
 
+    **Clamp**, matched to :class:`~fusion.BayesGrid`'s (OctoMap's clamping
+    thresholds): after each update a cell's BetP(o) is kept within
+    ``[p_min, p_max]`` (default 0.12, 0.97, the Bayes grid's) by moving the
+    excess of the leading singleton to ignorance, m_oe: above ``p_max``,
+    m_o ← 2 p_max − 1 + m_e; below ``p_min``, m_e ← 1 − 2 p_min + m_o; the
+    other singleton is kept. Without it a cell that many readings agree on
+    rounds to (1, 0, 0) in float32, and Dempster's rule can then never move
+    it: a doorway that a wide cone once closed stays shut whatever the robot
+    sees close up. ``p_min=0, p_max=1`` turns the clamp off. Certified cells
+    are bounded by the rule below instead.
+
     **Certified free cells** (:meth:`certify_free`, the robot's footprint),
     matched to :class:`~fusion.BayesGrid`: the footprint, wrong with
     probability ε (``footprint_error``), enters through the same mapping as
@@ -138,12 +161,13 @@ class DSGrid(EvidenceGrid):
     with BetP(F) = ε = the Bayes grid's P_s, combined once per cell by
     Dempster's rule (K added to the conflict layer). The Bayes grid keeps a
     certified cell's P below ``certified_max`` by its shifted clamp; a DS
-    grid has no clamp, so it keeps the same bound with its skip rule: a
+    grid's clamp leaves certified cells out, and it keeps the same bound
+    with its skip rule: a
     later reading that would raise a certified cell's BetP above
     ``certified_max`` is dropped as an outlier (K still recorded). Where
     the certification itself would leave BetP above the bound (a cell the
-    sensors had driven to near-certain occupancy, which the Bayes grid's
-    clamp never allows), the cell is set to F.
+    sensors had driven to near-certain occupancy, e.g. with the clamp off),
+    the cell is set to F.
 
     Parameters
     ----------
@@ -155,6 +179,8 @@ class DSGrid(EvidenceGrid):
         Highest BetP of a certified cell, ε ≤ bound < ½. Default:
         :func:`~fusion.bayes.certified_bound` (ε, 0.97), the bound of a
         matched ``BayesGrid`` with OctoMap's p_max.
+    p_min, p_max : float
+        The clamp of BetP(o), 0 ≤ p_min < ½ < p_max ≤ 1 (default 0.12, 0.97).
 
     Attributes
     ----------
@@ -166,7 +192,8 @@ class DSGrid(EvidenceGrid):
     """
 
     def __init__(self, spec: GridSpec, *, footprint_error: float = FOOTPRINT_ERROR,
-                 certified_max: float | None = None) -> None:
+                 certified_max: float | None = None, p_min: float = P_MIN,
+                 p_max: float = P_MAX) -> None:
         if not isinstance(spec, GridSpec):
             raise ValueError(f"DSGrid needs a GridSpec, got {type(spec).__name__}")
         e = float(footprint_error)
@@ -176,9 +203,13 @@ class DSGrid(EvidenceGrid):
         if not e <= cap < 0.5:
             raise ValueError(f"DSGrid needs footprint_error <= certified_max < 0.5, got "
                              f"{footprint_error!r} and {certified_max!r}")
+        if not (0.0 <= p_min < 0.5 < p_max <= 1.0):
+            raise ValueError(f"DSGrid needs 0 <= p_min < 0.5 < p_max <= 1, got {p_min}, {p_max}")
         self.spec = spec
         self.footprint_error = e
         self.certified_max = cap
+        self.p_min = float(p_min)
+        self.p_max = float(p_max)
         self.masses = np.zeros((*spec.shape, 3), np.float32)
         self.masses[..., 2] = 1.0
         self.conflict = np.zeros(spec.shape, np.float32)
@@ -192,7 +223,8 @@ class DSGrid(EvidenceGrid):
         as a whole first; float32 Φ). Returns the number of entries applied.
         """
         idx, po, pe = check_sequence(index, phi_o, phi_e, self.spec)
-        _ds_sequence_kernel(*self._state(), idx, po, pe, np.float32(self.certified_max))
+        _ds_sequence_kernel(*self._state(), idx, po, pe, np.float32(self.certified_max),
+                            self.p_min, self.p_max)
         return int(idx.shape[0])
 
     def update_scan(self, scan: SonarScan, model: SonarModel | None = None) -> int:

@@ -270,7 +270,7 @@ def test_one_reading_adds_the_calibrated_log_odds_to_both_grids():
     scan = SonarScan(ranges=[2.0], poses=[[3.0, 2.0, 0.3]], aperture=APERTURE, min_range=0.1,
                      max_range=5.0)
     bayes = BayesGrid(spec, p_min=1e-6, p_max=1 - 1e-3, footprint_error=1e-4)
-    ds = DSGrid(spec)
+    ds = DSGrid(spec, p_min=0.0, p_max=1.0)  # no clamp: BetP is P_s itself
     bayes.update_scan(scan, model)
     ds.update_scan(scan, model)
     index, phi_o, phi_e = scan_evidence(scan, model, spec)

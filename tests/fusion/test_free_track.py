@@ -283,14 +283,15 @@ def test_certification_overrides_earlier_occupied_evidence():
     """A cell the body fully covered ends free in both methods even if sensors said occupied."""
     m = Mapper(SPEC)
     idx = block(6, 10, 6, 10)
-    hammer(m, idx, 50, 0.98)  # DS saturates (m_e = m_oe = 0 in float32), Bayes at p_max
+    hammer(m, idx, 50, 0.98)  # both at their clamp p_max
     m.add_footprint((2.0, 2.0, 0.0), SQUARE)
     maps = m.maps()
     np.testing.assert_allclose(maps["bayes_sonar"].flat[idx], m.certified_max, rtol=1e-5)
     assert maps["ds_sonar"].flat[idx].max() <= m.certified_max
     # A cell the body never covered keeps the sensors' verdict.
     hammer(m, [0], 50, 0.98)
-    assert m.maps()["ds_sonar"].flat[0] > 0.99
+    assert m.maps()["ds_sonar"].flat[0] == pytest.approx(m.ds_sonar.p_max)
+    assert m.maps()["bayes_sonar"].flat[0] == pytest.approx(m.bayes_sonar.p_max)
 
 
 def test_track_equals_footprints_pose_by_pose_and_is_deterministic():

@@ -137,7 +137,7 @@ def test_matched_models_one_update(po, frac, which):
     po = min(po, 1.0 - pe)
     e = ev([5], [po], [pe])
     b = BayesGrid(SPEC, p_min=1e-3, p_max=1 - 1e-3)  # clamps out of the way
-    d = DSGrid(SPEC)
+    d = DSGrid(SPEC, p_min=1e-3, p_max=1 - 1e-3)
     b.update_cells(e)
     d.update_cells(e)
     p = float(np.float32(0.5 + 0.5 * (e.phi_o[0] - e.phi_e[0])))
@@ -312,3 +312,51 @@ def test_windows_of_grid_maps():
         np.testing.assert_array_equal(getattr(d, f)(w), getattr(d, f)()[w])
     with pytest.raises(ValueError, match="window"):
         b.prob((1, 2))
+
+
+def _hammer(grid, phi_o, phi_e, n, cell=5):
+    for _ in range(n):
+        grid.update_cells(ev([cell], [phi_o], [phi_e]))
+
+
+def test_ds_clamp_holds_betp_where_the_bayes_clamp_holds_p():
+    # Fifty strong echoes: Bayes sits at p_max, DS at BetP = p_max with the
+    # excess of m_o moved to ignorance; fifty clear readings: both at p_min.
+    for phi_o, phi_e, bound in ((0.9, 0.0, "p_max"), (0.0, 0.9, "p_min")):
+        b, d = BayesGrid(SPEC), DSGrid(SPEC)
+        _hammer(b, phi_o, phi_e, 50)
+        _hammer(d, phi_o, phi_e, 50)
+        want = getattr(d, bound)
+        assert b.prob().flat[5] == pytest.approx(getattr(b, bound), abs=1e-6)
+        assert d.pignistic().flat[5] == pytest.approx(want, abs=1e-6)
+        mo, me, mu = (float(v) for v in d.masses.reshape(-1, 3)[5])
+        assert mo + me + mu == pytest.approx(1.0, abs=1e-6)
+        assert mu > 0  # ignorance kept, so contrary evidence can still move the cell
+
+
+def test_a_clamped_ds_cell_that_many_echoes_closed_reopens_under_clear_readings():
+    # A doorway that a wide cone closed with 200 echoes, then seen clear close
+    # up: with the clamp BetP falls below 1/2 within a handful of readings, as
+    # the Bayes grid does; without it the cell rounds to (1, 0, 0) in float32
+    # and no reading ever moves it.
+    def readings_to_open(grid):
+        _hammer(grid, 0.6, 0.0, 200)
+        for k in range(1, 201):
+            _hammer(grid, 0.0, 0.3, 1)
+            value = grid.pignistic() if isinstance(grid, DSGrid) else grid.prob()
+            if value.flat[5] < 0.5:
+                return k
+        return None
+
+    bayes, ds = readings_to_open(BayesGrid(SPEC)), readings_to_open(DSGrid(SPEC))
+    assert bayes is not None
+    assert ds is not None
+    assert ds <= 2 * bayes
+    assert readings_to_open(DSGrid(SPEC, p_min=0.0, p_max=1.0)) is None
+
+
+@pytest.mark.parametrize(("p_min", "p_max"), [(0.5, 0.97), (0.12, 0.5), (-0.1, 0.9),
+                                              (0.1, 1.1)])
+def test_ds_clamp_is_checked(p_min, p_max):
+    with pytest.raises(ValueError, match="p_min"):
+        DSGrid(SPEC, p_min=p_min, p_max=p_max)

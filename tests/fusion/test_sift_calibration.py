@@ -301,7 +301,7 @@ def test_calibrated_evidence_is_the_table_at_each_cells_bin_and_matches_both_gri
     np.testing.assert_array_equal(ev.phi_e, [want[c][1] for c in sorted(want)])
     # One frame on fresh grids: Bayes P and DS BetP both equal P_s = ½ + ½(Φ_o − Φ_e).
     bayes = BayesGrid(SPEC, p_min=1e-6, p_max=1 - 1e-4, footprint_error=1e-5)
-    ds = DSGrid(SPEC)
+    ds = DSGrid(SPEC, p_min=0.0, p_max=1.0)  # no clamp: BetP is P_s itself
     bayes.update_cells(ev)
     ds.update_cells(ev)
     ps = 0.5 + 0.5 * (ev.phi_o.astype(float) - ev.phi_e.astype(float))
@@ -311,7 +311,9 @@ def test_calibrated_evidence_is_the_table_at_each_cells_bin_and_matches_both_gri
     # The Mapper applies the same evidence through its sift_model.
     m = Mapper(SPEC, stereo_config=cfg, sift_model=model)
     m.add_landmarks(lm)
-    np.testing.assert_array_equal(m.ds_sift.pignistic(), ds.pignistic())
+    clamped = DSGrid(SPEC)  # the mapper's grids clamp as the defaults do
+    clamped.update_cells(ev)
+    np.testing.assert_array_equal(m.ds_sift.pignistic(), clamped.pignistic())
 
 
 def test_a_bin_at_the_prior_gives_no_evidence_and_the_cap_binds():

@@ -521,26 +521,39 @@ def explore_budget(spec, preset: Preset) -> float:
 #: counts a cell as unknown: below it, the evidence in the cell outweighs a
 #: tenth of the belief, which one sonar echo or free sweep exceeds.
 UNKNOWN_IGNORANCE = 0.9
-#: A cell whose BetP(o) lies this close to ½ is undecided, whatever its
-#: ignorance: weak, conflicting evidence (the far end of a long sonar cone)
-#: has not told free from occupied yet, so it is worth a closer look.
+#: A cell whose BetP(o) lies this close to ½ is undecided: weak evidence
+#: both ways (the far end of a long sonar cone) has not told free from
+#: occupied yet, so it is worth a closer look ...
 UNDECIDED_BAND = 0.04
+#: ... while at least this much of its mass is still ignorance m(Θ). A cell
+#: most of whose mass is committed, half to each side, is contested, not
+#: unknown: the same sensors looking again keep it near ½ (the blur beside a
+#: wall, a SIFT hit in swept-free space), and on revisable (clamped) grids
+#: such cells flip across the band as readings come in. Counted as
+#: frontiers, they kept an exploring robot circling inside rooms it had
+#: long seen, until its time ran out (the families' exploring surveys of
+#: ``sonarsift bench --family F --scenes 2 --seeds 1 --preset fast``;
+#: docs/benchmarks.md gives the figures).
+UNDECIDED_IGNORANCE = 0.5
 
 
 def steering_map(mapper) -> tuple[np.ndarray, np.ndarray]:
     """Return the live map an exploring survey steers by and its unknown cells.
 
     The fused Dempster-Shafer BetP(o), and as unknown the cells whose
-    ignorance m(Θ) is still at least :data:`UNKNOWN_IGNORANCE` or whose BetP
-    is within :data:`UNDECIDED_BAND` of ½. Both methods receive the same
-    measurements whichever map steers; DS is the one that says how much is
-    known in a cell, not only which way it leans.
+    ignorance m(Θ) is still at least :data:`UNKNOWN_IGNORANCE`, or at least
+    :data:`UNDECIDED_IGNORANCE` with BetP within :data:`UNDECIDED_BAND` of
+    ½. Both methods receive the same measurements whichever map steers; DS
+    is the one that says how much is known in a cell, not only which way it
+    leans.
     """
     from .. import fusion
 
     m, _ = mapper.ds_fused()
     betp = fusion.pignistic(m)
-    unknown = (m[..., 2] >= UNKNOWN_IGNORANCE) | (np.abs(betp - 0.5) <= UNDECIDED_BAND)
+    ignorance = m[..., 2]
+    unknown = (ignorance >= UNKNOWN_IGNORANCE) | (
+        (ignorance >= UNDECIDED_IGNORANCE) & (np.abs(betp - 0.5) <= UNDECIDED_BAND))
     return betp, unknown
 
 

@@ -732,6 +732,17 @@ def plan_config(seed: int, robot_radius: float):
                                  seed=int(seed))
 
 
+def open_loop_plan_config(seed: int, robot_radius: float):
+    """:func:`plan_config` with unknown cells as obstacles: for a path driven without replanning.
+
+    A path driven blind must keep to space the sensors saw free: crossing
+    cells nobody observed (nav2's ``allow_unknown``, right for a planner that
+    replans as it drives) hits whatever was there, and nothing corrects it.
+    """
+    cfg = plan_config(seed, robot_radius)
+    return dataclasses.replace(cfg, field=dataclasses.replace(cfg.field, unknown="obstacle"))
+
+
 @dataclass
 class DriveResult:
     """Driving one planned path in MuJoCo."""
@@ -786,13 +797,16 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
         (MuJoCo), ``length_m``, ``length_ratio``, ``min_clearance_m``,
         ``planning_time_s``, ``escapes``, ``unknown_share`` (with
         ``observed``: the share of the path, sampled every half cell, over
-        cells no sensor observed; the planner treats them as free, as nav2's
-        ``allow_unknown``), and the arrays ``path``, ``trajectory`` (dropped
-        before JSON).
+        cells no sensor observed), and the arrays ``path``, ``trajectory``
+        (dropped before JSON). The planner takes unknown cells (``FieldConfig.
+        unknown_band`` of ½) as obstacles here: the path is driven without
+        replanning, so it keeps to observed free space; the closed-loop drive
+        (:func:`drive_closed_loop`) lets its plans cross the unknown, as
+        nav2's ``allow_unknown``, and replans.
     """
     from .. import planner
 
-    cfg = plan_config(seed, plan_radius(world, preset))
+    cfg = open_loop_plan_config(seed, plan_radius(world, preset))
     out = {}
     for name in names:
         grid = map_for_planning(name, maps)

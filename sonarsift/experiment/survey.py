@@ -521,39 +521,51 @@ def explore_budget(spec, preset: Preset) -> float:
 #: counts a cell as unknown: below it, the evidence in the cell outweighs a
 #: tenth of the belief, which one sonar echo or free sweep exceeds.
 UNKNOWN_IGNORANCE = 0.9
-#: A cell whose BetP(o) lies this close to ½ is undecided: weak evidence
-#: both ways (the far end of a long sonar cone) has not told free from
-#: occupied yet, so it is worth a closer look ...
+#: A cell whose BetP(o) lies this close to ½ is undecided: the evidence has
+#: not told free from occupied yet, so it may be worth a closer look.
 UNDECIDED_BAND = 0.04
-#: ... while at least this much of its mass is still ignorance m(Θ). A cell
-#: most of whose mass is committed, half to each side, is contested, not
-#: unknown: the same sensors looking again keep it near ½ (the blur beside a
-#: wall, a SIFT hit in swept-free space), and on revisable (clamped) grids
-#: such cells flip across the band as readings come in. Counted as
-#: frontiers, they kept an exploring robot circling inside rooms it had
-#: long seen, until its time ran out (the families' exploring surveys of
-#: ``sonarsift bench --family F --scenes 2 --seeds 1 --preset fast``;
-#: docs/benchmarks.md gives the figures).
+#: An undecided cell with at least this much ignorance m(Θ) left is weakly
+#: observed (the far end of a long sonar cone) and counts as unknown. One
+#: with less is contested: most of its mass is committed, half each way
+#: (the blur beside a wall, a doorway that far cones closed and near ones
+#: opened), and the same sensors looking again keep it near ½; on revisable
+#: (clamped) grids such cells flip across the band as readings come in. A
+#: contested cell counts as unknown only where it connects (8-neighbours,
+#: through other undecided or unknown cells) to cells of high ignorance:
+#: the doorway into an unexplored room, not the blur inside a seen one.
+#: Counting every contested cell kept an exploring robot circling inside
+#: rooms it had long seen until its time ran out (the families' exploring
+#: surveys of ``sonarsift bench --family F --scenes 2 --seeds 2 --preset
+#: fast``; docs/benchmarks.md gives the figures).
 UNDECIDED_IGNORANCE = 0.5
 
 
 def steering_map(mapper) -> tuple[np.ndarray, np.ndarray]:
     """Return the live map an exploring survey steers by and its unknown cells.
 
-    The fused Dempster-Shafer BetP(o), and as unknown the cells whose
-    ignorance m(Θ) is still at least :data:`UNKNOWN_IGNORANCE`, or at least
-    :data:`UNDECIDED_IGNORANCE` with BetP within :data:`UNDECIDED_BAND` of
-    ½. Both methods receive the same measurements whichever map steers; DS
-    is the one that says how much is known in a cell, not only which way it
-    leans.
+    The fused Dempster-Shafer BetP(o), and as unknown: the cells whose
+    ignorance m(Θ) is still at least :data:`UNKNOWN_IGNORANCE`; the
+    undecided cells (BetP within :data:`UNDECIDED_BAND` of ½) with at least
+    :data:`UNDECIDED_IGNORANCE`; and the other undecided cells where they
+    connect to the first kind. Both methods receive the same measurements
+    whichever map steers; DS is the one that says how much is known in a
+    cell, not only which way it leans.
     """
+    from scipy import ndimage
+
     from .. import fusion
 
     m, _ = mapper.ds_fused()
     betp = fusion.pignistic(m)
     ignorance = m[..., 2]
-    unknown = (ignorance >= UNKNOWN_IGNORANCE) | (
-        (ignorance >= UNDECIDED_IGNORANCE) & (np.abs(betp - 0.5) <= UNDECIDED_BAND))
+    unseen = ignorance >= UNKNOWN_IGNORANCE
+    undecided = np.abs(betp - 0.5) <= UNDECIDED_BAND
+    weak = undecided & (ignorance >= UNDECIDED_IGNORANCE)
+    labels, n = ndimage.label(unseen | undecided, structure=np.ones((3, 3), bool))
+    reaches = np.zeros(n + 1, bool)
+    reaches[np.unique(labels[unseen])] = True
+    reaches[0] = False
+    unknown = unseen | weak | (undecided & reaches[labels])
     return betp, unknown
 
 

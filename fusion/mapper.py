@@ -384,8 +384,7 @@ class Mapper:
         sub = Landmarks(lm.points[low], lm.cov[low], lm.camera, lm.time)
         e = landmark_evidence(sub, self.spec, self.stereo_config, model=self.sift_model)
         r, c = self.spec.world_to_cell(sub.points[:, 0], sub.points[:, 1], check=False)
-        rows, cols = self.spec.shape
-        on = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+        on = self.spec.in_bounds(r, c)
         own = np.ravel_multi_index((r[on], c[on]), self.spec.shape)
         hit = np.isin(e.index, own) & (e.phi_o > e.phi_e)
         if not hit.any():
@@ -539,9 +538,14 @@ class Mapper:
         ``window=(rows, cols)`` (slices) computes only ``bayes_fused()[rows, cols]``,
         bit for bit the same values (every rule is cell by cell).
         """
+        return self._bayes_rule(window)
+
+    def _bayes_rule(self, window, ps=None, pf=None) -> np.ndarray:
+        # ``ps``, ``pf``: the grids' P over the window, when the caller has them.
         if self.fusion.bayes == "t_o":
-            p = bayes_fuse(self.bayes_sonar.prob(window), self.bayes_sift.prob(window),
-                           self.fusion.t_o)
+            ps = self.bayes_sonar.prob(window) if ps is None else ps
+            pf = self.bayes_sift.prob(window) if pf is None else pf
+            p = bayes_fuse(ps, pf, self.fusion.t_o)
         else:
             p = self._logodds_fused(window)
         return self._with_low_bayes(p, window)
@@ -620,9 +624,7 @@ class Mapper:
         ``ds_sonar.conflict`` and ``ds_sift.conflict``).
         """
         ps, pf = self.bayes_sonar.prob(window), self.bayes_sift.prob(window)
-        fused = self._with_low_bayes(bayes_fuse(ps, pf, self.fusion.t_o)
-                                     if self.fusion.bayes == "t_o" else self._logodds_fused(window),
-                                     window)
+        fused = self._bayes_rule(window, ps, pf)
         return {
             "bayes_sonar": ps,
             "bayes_sift": pf,

@@ -172,7 +172,7 @@ class GoalNavigator:
         # The last field's distances to the goal (one Dijkstra per field and goal).
         self._to_goal_cache: tuple[PotentialField, np.ndarray] | None = None
         self.source = "none"
-        if getattr(self, "guard", None) is not None:
+        if self.guard is not None:
             self.guard.reset()
 
     @property

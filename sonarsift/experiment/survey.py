@@ -432,7 +432,7 @@ def mapper_settings(mapper) -> dict:
             out[name] = obj.to_dict()
         elif obj is not None and dataclasses.is_dataclass(obj):
             out[name] = {k: _jsonable(v) for k, v in dataclasses.asdict(obj).items()}
-    if getattr(mapper, "low_band", None) is not None:
+    if mapper.low_band is not None:
         out["low_band"] = [float(v) for v in mapper.low_band]
     return out
 

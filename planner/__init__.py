@@ -8,7 +8,13 @@ corrected forms of ``docs/model.md`` (see also ``docs/planner.md``).
 
 from .coverage import coverage_waypoints
 from .descent import PlannerConfig, PlanResult, PlanStatus, plan, shortcut
-from .explore import ExploreConfig, FrontierExplorer, frontier_clusters, frontier_mask
+from .explore import (
+    ExploreConfig,
+    FrontierExplorer,
+    frontier_clusters,
+    frontier_mask,
+    unresolved_barriers,
+)
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import (
@@ -69,4 +75,5 @@ __all__ = [
     "plan",
     "reachable_component",
     "shortcut",
+    "unresolved_barriers",
 ]

@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import KW_ONLY, dataclass, field
+from functools import partial
 
 import numpy as np
 from scipy import ndimage
@@ -52,6 +53,7 @@ __all__ = [
     "frontier_clusters",
     "frontier_mask",
     "reachable_cells",
+    "unresolved_barriers",
 ]
 
 _EIGHT = np.ones((3, 3), bool)
@@ -152,6 +154,16 @@ class ExploreConfig(TargetRules):
         robot's diameter, ``2 · robot_radius``.
     reach_distance : float, default 0.3
         A target closer than this (m) counts as reached.
+    resolve_range : float, optional
+        Range (m) within which the robot's sensors resolve a gap as wide as
+        the robot (for a sonar cone of aperture α and a robot of width W:
+        ``W / (2·tan(α/2))``). Known-free cells next to a barrier that lies
+        within this distance of an unknown region with room for the robot
+        (:func:`unresolved_barriers`) are frontiers too, until the robot has
+        been within this range of them: a wide cone seen from afar closes a
+        doorway with the arc of its jamb's echo, and only a closer look tells
+        a doorway from a wall. Default None: every mapped obstacle is
+        believed, as in Yamauchi's frontiers.
     """
 
     robot_radius: float
@@ -163,12 +175,13 @@ class ExploreConfig(TargetRules):
     # loudly instead of filling the wrong one.
     _: KW_ONLY
     reach_distance: float = 0.3
+    resolve_range: float | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
         for name in ("robot_radius", "reach_distance"):
             _check_length("ExploreConfig", name, getattr(self, name))
-        for name in ("tight_radius", "min_frontier"):
+        for name in ("tight_radius", "min_frontier", "resolve_range"):
             if getattr(self, name) is not None:
                 _check_length("ExploreConfig", name, getattr(self, name))
         if not (0.0 < self.free_threshold <= 0.5 < self.obstacle_threshold):
@@ -191,6 +204,47 @@ def frontier_mask(grid: np.ndarray, unknown: np.ndarray, *,
         raise ValueError(f"grid {grid.shape} and unknown {unknown.shape} differ in shape")
     known_free = ~unknown & (grid < free_threshold)
     return known_free & ndimage.binary_dilation(unknown, structure=_EIGHT)
+
+
+def unresolved_barriers(grid: np.ndarray, unknown: np.ndarray, spec: GridSpec, *,
+                        free_threshold: float, depth: float, room: float) -> np.ndarray:
+    """Observed cells, not known free, within ``depth`` of an unknown region with room.
+
+    Returns the cells that are observed (not ``unknown``) and not known free
+    (``grid >= free_threshold``), within ``depth`` metres of an unknown
+    region with room, measured through such cells only (8-connected steps).
+    An unknown region has room when one of its cells lies at least ``room``
+    metres from every cell that is not unknown (the grid's edge counts as
+    known), so the unseen inside of a wall or a strip along the map's edge
+    does not count.
+
+    A frontier may hide behind such a barrier: the arc a wide sonar cone
+    marks at its first echo spans a doorway seen from afar, so the doorway
+    looks shut until the robot comes close. The known-free cells next to
+    these barriers are where to look from (:class:`FrontierExplorer` with
+    ``ExploreConfig.resolve_range``).
+    """
+    grid = np.asarray(grid)
+    unknown = np.asarray(unknown, dtype=bool)
+    if not (grid.shape == unknown.shape == tuple(spec.shape)):
+        raise ValueError(f"grid {grid.shape} and unknown {unknown.shape} must have the "
+                         f"spec's shape {spec.shape}")
+    barrier = ~unknown & (grid >= free_threshold)
+    steps = math.ceil(depth / spec.resolution)
+    if not barrier.any() or not unknown.any() or steps < 1:
+        return np.zeros(grid.shape, bool)
+    inside = np.pad(unknown, 1, constant_values=False)
+    clear = ndimage.distance_transform_edt(inside)[1:-1, 1:-1] * spec.resolution
+    labels, n = ndimage.label(unknown, structure=_EIGHT)
+    keep = np.zeros(n + 1, bool)
+    keep[np.unique(labels[clear >= room])] = True
+    keep[0] = False
+    roomy = keep[labels]
+    if not roomy.any():
+        return np.zeros(grid.shape, bool)
+    near = ndimage.binary_dilation(roomy, structure=_EIGHT, iterations=steps,
+                                   mask=barrier | roomy)
+    return near & barrier
 
 
 def frontier_clusters(frontier: np.ndarray, spec: GridSpec,
@@ -309,6 +363,8 @@ class FrontierExplorer:
         # Frontier cells given up on as a whole (their cluster was approached
         # and still could not be reached).
         self._ignored = np.zeros(self.spec.shape, bool)
+        # Cells the robot has been within ``resolve_range`` of.
+        self._looked = np.zeros(self.spec.shape, bool)
         self._since_plan = 0
         self._vetoes = 0
         self._resets = 0
@@ -348,6 +404,8 @@ class FrontierExplorer:
             return 0.0, 0.0
         pose = np.asarray(pose, dtype=np.float64)
         self._since_plan += 1
+        if self.config.resolve_range is not None:
+            self._look(pose)
         t = self._target
         if t is not None:
             d = math.hypot(t.xy[0] - pose[0], t.xy[1] - pose[1])
@@ -391,6 +449,21 @@ class FrontierExplorer:
 
     # ---------------------------------------------------------------- internals
 
+    def _look(self, pose: np.ndarray) -> None:
+        """Record the cells within ``resolve_range`` of the robot as looked at."""
+        spec, r = self.spec, float(self.config.resolve_range)
+        (x0, y0), res = spec.origin, spec.resolution
+        c_lo, c_hi = (math.floor((pose[0] + k * r - x0) / res) for k in (-1, 1))
+        r_lo, r_hi = (math.floor((pose[1] + k * r - y0) / res) for k in (-1, 1))
+        h, w = spec.shape
+        r_lo, c_lo, r_hi, c_hi = max(r_lo, 0), max(c_lo, 0), min(r_hi, h - 1), min(c_hi, w - 1)
+        if r_lo > r_hi or c_lo > c_hi:
+            return
+        rows, cols = np.mgrid[r_lo:r_hi + 1, c_lo:c_hi + 1]
+        xs, ys = spec.cell_to_world(rows, cols)
+        near = (xs - pose[0]) ** 2 + (ys - pose[1]) ** 2 <= r * r
+        self._looked[r_lo:r_hi + 1, c_lo:c_hi + 1] |= near
+
     def _give_up(self) -> None:
         if self._target is not None:
             self._retire(self._target)
@@ -416,9 +489,10 @@ class FrontierExplorer:
                                min(cfg.free_threshold, 0.5) - 0.05)
         front = frontier_mask(plan_map, unknown, free_threshold=cfg.free_threshold)
         clusters = frontier_clusters(front, spec, self._min_frontier)
+        looks = self._look_cells(plan_map, unknown)
         found = None
         fields = list(self._fields(plan_map))
-        choices = [(fld, self._nearest_frontier) for fld in fields]
+        choices = [(fld, partial(self._nearest_frontier, looks=looks)) for fld in fields]
         # No frontier reachable: drive to the reachable cell nearest to one, to
         # look again from close up (through a 25° cone a doorway seen from afar
         # looks shut; close up the sonar sees through it).
@@ -453,7 +527,13 @@ class FrontierExplorer:
             return
         self._boxed_in = 0
         (tx, ty, cluster), path = found
-        if self._target is None or self._target.xy != (tx, ty):
+        t = self._target
+        if t is not None and math.hypot(tx - t.xy[0], ty - t.xy[1]) <= cfg.blacklist_radius:
+            # The same place, picked again a cell or two off (the map moved):
+            # it keeps its patience, or a robot stuck in front of it would
+            # reset the count on every plan and never give it up.
+            t.xy, t.cluster = (tx, ty), cluster
+        else:
             self._target = _Target((tx, ty), math.hypot(tx - start[0], ty - start[1]),
                                    cluster=cluster)
         self.path = path
@@ -494,14 +574,45 @@ class FrontierExplorer:
         i, k = approach_cell(xs, ys, d, clusters, spec)
         return float(xs[i]), float(ys[i]), clusters[k]
 
-    def _nearest_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
-        """Return the reachable, not blacklisted frontier cell nearest along the free space."""
+    def _look_cells(self, plan_map: np.ndarray, unknown: np.ndarray) -> np.ndarray | None:
+        """Cells to look at unresolved barriers from, or None without ``resolve_range``.
+
+        The known-free side of each barrier next to the unknown
+        (:func:`unresolved_barriers`) not yet looked at, in stretches at least
+        ``min_frontier`` long; a robot that comes within ``reach_distance``
+        of a returned cell is within ``resolve_range`` of such a stretch.
+        """
+        cfg, spec = self.config, self.spec
+        if cfg.resolve_range is None:
+            return None
+        room = cfg.robot_radius if cfg.tight_radius is None else min(cfg.robot_radius,
+                                                                     cfg.tight_radius)
+        barrier = unresolved_barriers(plan_map, unknown, spec, free_threshold=cfg.free_threshold,
+                                      depth=cfg.resolve_range, room=room)
+        raw = frontier_mask(plan_map, barrier, free_threshold=cfg.free_threshold) \
+            & ~self._looked
+        side = np.zeros(spec.shape, bool)
+        for cells in frontier_clusters(raw, spec, self._min_frontier):
+            side[cells[:, 0], cells[:, 1]] = True
+        if not side.any():
+            return side
+        gap = ndimage.distance_transform_edt(~side) * spec.resolution
+        return gap <= max(cfg.resolve_range - cfg.reach_distance, spec.resolution)
+
+    def _nearest_frontier(self, fld: PotentialField, clusters, start, *,
+                          looks: np.ndarray | None = None) -> tuple | None:
+        """Return the reachable, not blacklisted frontier cell nearest along the free space.
+
+        With ``looks`` (:meth:`_look_cells`), those cells are candidates too.
+        """
         cfg, spec = self.config, self.spec
         r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
         if not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
             return None
         dist = navigation_function(fld.free, spec, (r0, c0))
         best = None
+        if looks is not None and looks.any():
+            clusters = [*clusters, np.argwhere(looks)]
         for d, xs, ys in reachable_cells(clusters, dist, spec):
             keep = allowed_targets(xs, ys, start, near=cfg.reach_distance,
                                    blacklist=self._blacklist, radius=cfg.blacklist_radius)

@@ -361,11 +361,14 @@ class GoalNavigator:
                     continue
                 found = astar(fld, spec, start, target)
                 if found is not None and len(found) >= 2:
-                    if target != self._frontier:
-                        self._frontier = target
+                    old = self._frontier
+                    if old is None or math.hypot(target[0] - old[0], target[1] - old[1]) \
+                            > cfg.blacklist_radius:
                         self._frontier_best = math.hypot(target[0] - start[0],
                                                          target[1] - start[1])
                         self._frontier_since = 0
+                    # A target picked again a cell or two off keeps its patience.
+                    self._frontier = target
                     return np.asarray(found, dtype=np.float64), fld
             if not self._blacklist:
                 return None

@@ -474,6 +474,19 @@ def explore_radii(world, guard_margin: float = 0.03) -> tuple[float, float]:
     return full, 0.5 * float(y1 - y0) + guard_margin
 
 
+def resolve_range(world) -> float:
+    """Range (m) within which the sonar resolves a gap as wide as the robot.
+
+    A cone of aperture α marks the arc of its first echo, ``2·r·tan(α/2)``
+    wide at range r: from farther than ``W / (2·tan(α/2))`` (W the chassis
+    width) the echo of one jamb spans a doorway the robot would fit through.
+    The exploring robot looks at mapped obstacles next to the unknown from
+    within this range before it believes them (``ExploreConfig.resolve_range``).
+    """
+    _, _, y_min, y_max = world.robot_footprint
+    return float(y_max - y_min) / (2.0 * math.tan(0.5 * float(world.config.sonar_aperture)))
+
+
 def survey_metrics(survey: SurveyResult, half_width: float) -> dict:
     """How the survey went, scored on the ground truth (which never steered it).
 
@@ -640,7 +653,8 @@ def run_survey(
         explorer = planner.FrontierExplorer(
             spec, planner.ExploreConfig(robot_radius=full,
                                         tight_radius=tight + 0.5 * spec.resolution,
-                                        min_frontier=float(y_max - y_min)),
+                                        min_frontier=float(y_max - y_min),
+                                        resolve_range=resolve_range(world)),
             world.robot_footprint, guard_config=guard_config)
         follower = None
         budget_s = explore_budget(spec, preset)

@@ -25,6 +25,7 @@ from sonarsift.planner import (
     frontier_clusters,
     frontier_mask,
     reachable_component,
+    unresolved_barriers,
 )
 
 RES = 0.1
@@ -202,3 +203,134 @@ def test_a_run_of_guard_vetoes_makes_a_new_plan_and_keeps_the_frontier():
     assert ex.stats["blacklisted"] == 0, ex.stats
     assert ex.target is not None
     assert math.dist(ex.target, first) <= cfg.blacklist_radius
+
+
+APERTURE = math.radians(25.0)
+
+
+def _cone_sense(truth, spec, pose, logodds, seen, *, reach=4.0, beams=16,
+                aperture=APERTURE, sub=11):
+    """A ring of wide-cone range sensors, mapped by log-odds (clamped, so cells stay revisable).
+
+    Each cone reports its nearest echo over ``sub`` rays spread across its
+    aperture. The cells its rays cross before the echo are freed (−0.4) and
+    the whole arc at the echo's range is marked occupied (+0.9): from afar
+    the arc of one jamb spans a doorway, as a real sonar's does.
+    """
+    a = pose[2] + np.repeat(np.arange(beams) * 2 * math.pi / beams, sub) \
+        + np.tile(np.linspace(-aperture / 2, aperture / 2, sub), beams)
+    t = np.arange(0.0, reach, spec.resolution / 3)
+    xs = pose[0] + np.cos(a)[:, None] * t
+    ys = pose[1] + np.sin(a)[:, None] * t
+    r, c = spec.world_to_cell(xs, ys, check=False)
+    inside = spec.in_bounds(r, c)
+    r, c = np.where(inside, r, 0), np.where(inside, c, 0)
+    hit = truth[r, c] & inside
+    first = np.where(hit.any(axis=1), t[np.argmax(hit, axis=1)], np.inf)
+    echo = np.repeat(first.reshape(beams, sub).min(axis=1), sub)[:, None]
+    free = inside & (t[None] < echo - spec.resolution)
+    arc = inside & (np.abs(t[None] - echo) <= spec.resolution / 2)
+    occ_cells = np.unique(r[arc] * spec.shape[1] + c[arc])
+    free_cells = np.setdiff1d(np.unique(r[free] * spec.shape[1] + c[free]), occ_cells)
+    flat = logodds.reshape(-1)
+    flat[free_cells] -= 0.4
+    flat[occ_cells] += 0.9
+    np.clip(flat, -2.0, 2.0, out=flat)
+    seen.reshape(-1)[np.concatenate([free_cells, occ_cells])] = True
+
+
+def _two_rooms(rng):
+    """A 9 m x 5 m floor, a wall at x = 5 m with one 1 m door at a random height."""
+    truth = np.zeros((50, 90), bool)
+    truth[[0, -1], :] = truth[:, [0, -1]] = True
+    truth[:, 50] = True
+    door = int(rng.integers(8, 32))
+    truth[door:door + 10, 50] = False
+    return truth
+
+
+def _cone_explore(truth, spec, start, resolve_range, steps=3000):
+    logodds = np.zeros(spec.shape)
+    seen = np.zeros(spec.shape, bool)
+    cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2, resolve_range=resolve_range)
+    ex = FrontierExplorer(spec, cfg, BOX)
+    pose = np.array(start, float)
+    for _ in range(steps):
+        _cone_sense(truth, spec, pose, logodds, seen)
+        grid = (1.0 / (1.0 + np.exp(-logodds))).astype(np.float32)
+        v, w = ex.command(pose, grid, ~seen, speed_limits=LIMITS)
+        if ex.done:
+            break
+        for _ in unicycle(pose, v, w, DT):
+            pass
+    reach = reachable_component(free_for_robot(truth, spec, HALF_WIDTH), spec, start[:2])
+    far_room = reach & (spec.cell_centres()[0] > 5.1)
+    return ex, seen[far_room].mean()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_doorway_a_wide_cone_closed_from_afar_is_looked_at_from_close_up(seed):
+    # A 25° cone's echo arc is wider than the 1 m door from farther than
+    # 2.3 m, so seen from the first room's far end the door maps shut and the
+    # second room stays unknown behind it: believing the map, exploration
+    # ends there. With resolve_range (the 0.3 m chassis' 0.68 m) the robot
+    # goes to look at the barrier next to the unknown from close up, where
+    # the cone fits through the door, and explores the second room.
+    truth = _two_rooms(np.random.default_rng(seed))
+    spec = GridSpec((0.0, 0.0), RES, truth.shape)
+    start = (1.0, 2.5, 0.0)
+    width = BOX[3] - BOX[2]
+    ex, far = _cone_explore(truth, spec, start, width / (2 * math.tan(APERTURE / 2)))
+    assert ex.done, ex.stats
+    assert far >= 0.95
+    blind, far_blind = _cone_explore(truth, spec, start, None)
+    assert blind.done
+    assert far_blind < 0.5  # the premise: without the closer look the room is missed
+
+
+def test_unresolved_barriers_reach_depth_into_a_barrier_next_to_a_roomy_unknown():
+    spec = GridSpec((0.0, 0.0), 0.1, (30, 30))
+    grid = np.full(spec.shape, 0.1, np.float32)
+    unknown = np.zeros(spec.shape, bool)
+    unknown[:, 20:] = True                 # a 1 m wide unseen room
+    grid[unknown] = 0.5
+    grid[:, 15:20] = 0.9                   # a 0.5 m barrier before it
+    grid[:, 3:8] = 0.9                     # a wall whose unseen inside is one cell wide
+    unknown[:, 5] = True
+    grid[:, 5] = 0.5
+    got = unresolved_barriers(grid, unknown, spec, free_threshold=0.45, depth=0.3, room=0.2)
+    want = np.zeros(spec.shape, bool)
+    want[:, 17:20] = True                  # three steps into the barrier; the thin wall not
+    np.testing.assert_array_equal(got, want)
+    # A grey cell (not known free) is a barrier too; a known-free one stops the walk.
+    grid[:, 17] = 0.05
+    got = unresolved_barriers(grid, unknown, spec, free_threshold=0.45, depth=0.3, room=0.2)
+    np.testing.assert_array_equal(got, want & (np.arange(30) >= 18)[None, :])
+    with pytest.raises(ValueError, match="shape"):
+        unresolved_barriers(grid[:-1], unknown, spec, free_threshold=0.45, depth=0.3, room=0.2)
+
+
+def test_a_target_picked_again_a_cell_off_keeps_its_patience():
+    """A robot held still while each plan picks its target a cell off (the map shifts)
+    must still give the target up after ``patience`` steps: restarting the count on
+    every plan kept a robot in front of one corner for 480 s of a survey."""
+    spec = GridSpec((-1.0, -2.0), RES, (40, 60))
+    grid = np.full(spec.shape, 0.05, np.float32)
+    grid[[0, -1], :] = grid[:, [0, -1]] = 0.95
+    unknown = np.zeros(spec.shape, bool)
+    unknown[1:-1, 35:-1] = True
+    grid[unknown] = 0.5
+    cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2, replan_every=2, patience=12)
+
+    class Jittery(FrontierExplorer):
+        k = 0
+
+        def _nearest_frontier(self, fld, clusters, start, **kw):
+            self.k += 1
+            return 2.0, 0.1 * (self.k % 2), None
+
+    ex = Jittery(spec, cfg, BOX)
+    pose = np.array((0.0, 0.0, 0.0))
+    for _ in range(cfg.patience + 2 * cfg.replan_every):
+        ex.command(pose, grid, unknown, speed_limits=LIMITS)
+    assert ex.stats["blacklisted"] >= 1, ex.stats

@@ -294,13 +294,16 @@ def allowed_targets(xs, ys, start, *, near: float, blacklist, radius: float) -> 
     return keep
 
 
-def approach_cell(xs, ys, driven, clusters, spec: GridSpec, goal=None) -> tuple[int, int]:
+def approach_cell(xs, ys, driven, clusters, spec: GridSpec, goal=None, *,
+                  max_gap: float | None = None) -> tuple[int, int] | None:
     """Pick the candidate cell from which to look at a frontier it cannot reach.
 
     Minimises the straight-line gap to the nearest frontier cell plus the
     distance ``driven`` to get there (plus, with ``goal``, that frontier
     cell's distance to the goal). Returns the candidate's index and the index
-    of the cluster its frontier cell belongs to.
+    of the cluster its frontier cell belongs to. With ``max_gap``, only
+    candidates within that distance of a frontier cell count (None when
+    there is none): a look from farther away tells nothing new.
     """
     cells = np.concatenate(clusters)
     fx, fy = spec.cell_to_world(cells[:, 0], cells[:, 1])
@@ -309,7 +312,11 @@ def approach_cell(xs, ys, driven, clusters, spec: GridSpec, goal=None) -> tuple[
     cost = gap + driven
     if goal is not None:
         cost = cost + np.hypot(fx[j] - goal[0], fy[j] - goal[1])
+    if max_gap is not None:
+        cost = np.where(gap <= max_gap, cost, np.inf)
     i = int(np.argmin(cost))
+    if not np.isfinite(cost[i]):
+        return None
     return i, int(owner[j[i]])
 
 
@@ -555,7 +562,11 @@ class FrontierExplorer:
         return bool(self.spec.in_bounds(r0, c0) and fld.free[r0, c0])
 
     def _approach_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
-        """Return the reachable cell nearest (straight line) to any unreachable frontier."""
+        """Return the reachable cell nearest (straight line) to any unreachable frontier.
+
+        Nearest counts the gap plus the distance driven; with
+        ``resolve_range``, only cells within that range of the frontier.
+        """
         cfg, spec = self.config, self.spec
         r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
         # A cluster already approached once is not approached again (it is
@@ -571,7 +582,12 @@ class FrontierExplorer:
         if not keep.any():
             return None
         xs, ys, d = xs[keep], ys[keep], dist[rr[keep], cc[keep]]
-        i, k = approach_cell(xs, ys, d, clusters, spec)
+        # With resolve_range, only from where the look resolves something:
+        # the cell nearest a frontier across the map says nothing new.
+        picked = approach_cell(xs, ys, d, clusters, spec, max_gap=cfg.resolve_range)
+        if picked is None:
+            return None
+        i, k = picked
         return float(xs[i]), float(ys[i]), clusters[k]
 
     def _look_cells(self, plan_map: np.ndarray, unknown: np.ndarray) -> np.ndarray | None:

@@ -27,6 +27,7 @@ from sonarsift.planner import (
     reachable_component,
     unresolved_barriers,
 )
+from sonarsift.planner.explore import approach_cell
 
 RES = 0.1
 SENSE = 2.5
@@ -334,3 +335,20 @@ def test_a_target_picked_again_a_cell_off_keeps_its_patience():
     for _ in range(cfg.patience + 2 * cfg.replan_every):
         ex.command(pose, grid, unknown, speed_limits=LIMITS)
     assert ex.stats["blacklisted"] >= 1, ex.stats
+
+
+def test_an_approach_cell_must_lie_within_max_gap_of_the_frontier():
+    # A frontier 6 m away in a straight line from where the robot stands, and
+    # 0.3 m from a cell it can reach by driving 9 m round. Gap plus distance
+    # driven prefers standing still (6 < 9.3); a look from 6 m tells nothing,
+    # so with max_gap the near cell wins, and with nothing near, none.
+    spec = GridSpec((0.0, 0.0), 0.1, (100, 100))
+    clusters = [np.array([[50, 60], [50, 61]])]
+    fx, fy = spec.cell_to_world(50, 60)
+    xs = np.array([fx - 6.0, fx, fx + 5.0])
+    ys = np.array([fy, fy - 0.3, fy])
+    driven = np.array([0.0, 9.0, 3.0])
+    assert approach_cell(xs, ys, driven, clusters, spec)[0] == 0
+    assert approach_cell(xs, ys, driven, clusters, spec, max_gap=0.85) == (1, 0)
+    assert approach_cell(xs[[0, 2]], ys[[0, 2]], driven[[0, 2]], clusters, spec,
+                         max_gap=0.85) is None

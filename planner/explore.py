@@ -20,6 +20,14 @@ for ``patience`` steps, is blacklisted within ``blacklist_radius``, as
 explore_lite does; a run of guard vetoes only makes a new plan. Exploration
 ends when no reachable frontier is left.
 
+A wide sonar cone seen from afar marks a doorway shut with the arc of its
+jamb's echo, so the room behind it borders "occupied", not unknown, and
+plain frontiers miss it. With ``ExploreConfig.resolve_range`` the explorer
+also visits the known-free side of each barrier next to an unknown region
+the robot fits in (:func:`unresolved_barriers`) until it has been within
+that range of it, and approaches an unreachable frontier only from within
+that range.
+
 Only the map, the robot's pose and its latest scan steer the robot: nothing
 here can see a ground truth. Pure numpy and scipy, so it also runs on a real
 robot's data.
@@ -372,6 +380,14 @@ class FrontierExplorer:
         self._ignored = np.zeros(self.spec.shape, bool)
         # Cells the robot has been within ``resolve_range`` of.
         self._looked = np.zeros(self.spec.shape, bool)
+        # Where the robot has turned a full circle before calling the
+        # exploration finished, and the turn under way (angle left, steps, heading).
+        self._spun: list[tuple[float, float]] = []
+        self._spin: list[float] | None = None
+        # Cells the robot's centre has driven over: it fitted there, so it
+        # fits there again, whatever blur the map has put beside the track.
+        self._track = np.zeros(self.spec.shape, bool)
+        self._last_xy: tuple[float, float] | None = None
         self._since_plan = 0
         self._vetoes = 0
         self._resets = 0
@@ -411,8 +427,18 @@ class FrontierExplorer:
             return 0.0, 0.0
         pose = np.asarray(pose, dtype=np.float64)
         self._since_plan += 1
+        self._trace(pose)
         if self.config.resolve_range is not None:
             self._look(pose)
+        if self._spin is not None:
+            left, steps, heading = self._spin
+            turned = abs(math.remainder(float(pose[2]) - heading, math.tau))
+            self._spin = [left - turned, steps + 1, float(pose[2])]
+            if left - turned <= 0.0 or steps + 1 > self.config.patience:
+                self._spin = None  # looked all round: plan again on what it saw
+            else:
+                return self._guarded(pose, 0.0, float(speed_limits[1]), speed_limits,
+                                     scan, grid, low_grid)
         t = self._target
         if t is not None:
             d = math.hypot(t.xy[0] - pose[0], t.xy[1] - pose[1])
@@ -441,6 +467,10 @@ class FrontierExplorer:
             v, omega = 0.0, speed_limits[1]  # sweep the sonar in place and look again
         else:
             v, omega = self._follower.command(pose)
+        return self._guarded(pose, v, omega, speed_limits, scan, grid, low_grid)
+
+    def _guarded(self, pose, v, omega, speed_limits, scan, grid, low_grid) -> tuple[float, float]:
+        """Return ``(v, ω)`` after the safety guard, counting its vetoes."""
         if self._guard is not None:
             vetoed = self._guard.check(pose, v, omega, speed_limits=speed_limits, scan=scan,
                                        grid=grid, spec=self.spec,
@@ -455,6 +485,18 @@ class FrontierExplorer:
         return float(v), float(omega)
 
     # ---------------------------------------------------------------- internals
+
+    def _trace(self, pose: np.ndarray) -> None:
+        """Mark the cells on the segment from the last pose to this one as driven."""
+        spec = self.spec
+        x, y = float(pose[0]), float(pose[1])
+        x0, y0 = (x, y) if self._last_xy is None else self._last_xy
+        n = max(1, math.ceil(math.hypot(x - x0, y - y0) / (0.5 * spec.resolution)))
+        t = np.linspace(0.0, 1.0, n + 1)
+        rows, cols = spec.world_to_cell(x0 + t * (x - x0), y0 + t * (y - y0), check=False)
+        ok = spec.in_bounds(rows, cols)
+        self._track[rows[ok], cols[ok]] = True
+        self._last_xy = (x, y)
 
     def _look(self, pose: np.ndarray) -> None:
         """Record the cells within ``resolve_range`` of the robot as looked at."""
@@ -529,6 +571,16 @@ class FrontierExplorer:
                 self._resets += 1
                 self._replan(pose, grid, unknown)
                 return
+            if cfg.resolve_range is not None and all(
+                    math.hypot(start[0] - x, start[1] - y) > cfg.resolve_range
+                    for x, y in self._spun):
+                # Before calling it finished, look all round from here once:
+                # the last stop is often at a doorway whose jambs' blur, from
+                # the few readings on the way in, still shuts it.
+                self._spun.append(start)
+                self._spin = [math.tau, 0, float(pose[2])]
+                self._follower, self.path = None, None
+                return
             self.done = True
             self._follower, self.path, self._target = None, None, None
             return
@@ -550,12 +602,19 @@ class FrontierExplorer:
             self._follower.reset(path)
 
     def _fields(self, plan_map: np.ndarray):
-        """Yield the planning fields to try: full inflation first, then the tight one."""
-        yield PotentialField(plan_map, self.spec, self._field_cfg)
+        """Yield the planning fields to try: full inflation first, then the tight one.
+
+        The cells the robot's centre has driven over are free in both: blur
+        beside the track (a doorway's jambs) cannot shut a way the robot took.
+        """
+        cfgs = [self._field_cfg]
         tight = self.config.tight_radius
         if tight is not None and tight < self.config.robot_radius:
-            yield PotentialField(plan_map, self.spec,
-                                 dataclasses.replace(self._field_cfg, robot_radius=tight))
+            cfgs.append(dataclasses.replace(self._field_cfg, robot_radius=tight))
+        for cfg in cfgs:
+            fld = PotentialField(plan_map, self.spec, cfg)
+            fld.free = fld.free | self._track
+            yield fld
 
     def _start_free(self, fld: PotentialField, start) -> bool:
         r0, c0 = (int(v) for v in self.spec.world_to_cell(*start, check=False))

@@ -352,3 +352,57 @@ def test_an_approach_cell_must_lie_within_max_gap_of_the_frontier():
     assert approach_cell(xs, ys, driven, clusters, spec, max_gap=0.85) == (1, 0)
     assert approach_cell(xs[[0, 2]], ys[[0, 2]], driven[[0, 2]], clusters, spec,
                          max_gap=0.85) is None
+
+
+def test_with_resolve_range_the_robot_looks_all_round_once_before_it_finishes():
+    truth = np.zeros((20, 20), bool)
+    truth[[0, -1], :] = truth[:, [0, -1]] = True
+    spec = GridSpec((0.0, 0.0), RES, truth.shape)
+    grid = np.where(truth, 0.95, 0.05).astype(np.float32)
+    nothing = np.zeros_like(truth)
+    assert FrontierExplorer(spec, ExploreConfig(robot_radius=0.2), BOX).command(
+        (1.0, 1.0, 0.0), grid, nothing, speed_limits=LIMITS) == (0, 0)
+    ex = FrontierExplorer(spec, ExploreConfig(robot_radius=0.2, resolve_range=0.7), BOX)
+    pose = np.array((1.0, 1.0, 0.0))
+    steps = 0
+    while steps < 100:
+        v, w = ex.command(pose, grid, nothing, speed_limits=LIMITS)
+        if ex.done:
+            break
+        assert v == 0.0
+        assert w == LIMITS[1]
+        pose[2] += w * DT
+        steps += 1
+    assert ex.done
+    assert steps == math.ceil(2 * math.pi / (LIMITS[1] * DT))  # one full turn, then done
+    # A second stop within resolve_range of the first does not turn again.
+    ex.done = False
+    assert ex.command((1.3, 1.0, 0.0), grid, nothing, speed_limits=LIMITS) == (0, 0)
+    assert ex.done
+
+
+def test_a_door_the_robot_drove_through_stays_open_to_it_whatever_the_blur():
+    # Two rooms joined by a 0.6 m door; the robot drove from the second room
+    # into the first through it. Blur then narrows the door on the map to
+    # 0.3 m, too narrow for either inflation; the second room still holds an
+    # unknown corner. The driven track keeps the way back open.
+    spec = GridSpec((0.0, 0.0), RES, (40, 80))
+    grid = np.full(spec.shape, 0.05, np.float32)
+    grid[[0, -1], :] = grid[:, [0, -1]] = 0.95
+    grid[:, 40] = 0.95
+    grid[17:23, 40] = 0.05                       # the door, rows 17-22
+    unknown = np.zeros(spec.shape, bool)
+    unknown[30:39, 70:79] = True                 # a corner of the second room unseen
+    grid[unknown] = 0.5
+    cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2)
+    ex = FrontierExplorer(spec, cfg, BOX)
+    for x in np.arange(6.0, 2.0, -0.1):          # the drive through the door
+        ex._trace(np.array((x, 2.0, math.pi)))
+    grid[17:19, 40] = grid[21:23, 40] = 0.9      # blur: 0.3 m of door left
+    ex.command((2.0, 2.0, math.pi), grid, unknown, speed_limits=LIMITS)
+    assert not ex.done
+    assert ex.target is not None
+    assert ex.target[0] > 4.1, ex.target
+    fresh = FrontierExplorer(spec, cfg, BOX)
+    fresh.command((2.0, 2.0, math.pi), grid, unknown, speed_limits=LIMITS)
+    assert fresh.target is None or fresh.target[0] < 4.0  # the premise: the map alone shuts it

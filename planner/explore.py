@@ -604,15 +604,17 @@ class FrontierExplorer:
     def _fields(self, plan_map: np.ndarray):
         """Yield the planning fields to try: full inflation first, then the tight one.
 
-        The cells the robot's centre has driven over are free in both: blur
-        beside the track (a doorway's jambs) cannot shut a way the robot took.
+        The cells the robot's centre has driven over are free in the tight
+        field: blur beside the track (a doorway's jambs) cannot shut a way
+        the robot took. Only there: the track proves room for the chassis
+        driving along it, not for turning in place, which the full
+        inflation promises anywhere on its paths.
         """
-        cfgs = [self._field_cfg]
+        yield PotentialField(plan_map, self.spec, self._field_cfg)
         tight = self.config.tight_radius
         if tight is not None and tight < self.config.robot_radius:
-            cfgs.append(dataclasses.replace(self._field_cfg, robot_radius=tight))
-        for cfg in cfgs:
-            fld = PotentialField(plan_map, self.spec, cfg)
+            fld = PotentialField(plan_map, self.spec,
+                                 dataclasses.replace(self._field_cfg, robot_radius=tight))
             fld.free = fld.free | self._track
             yield fld
 

@@ -61,3 +61,17 @@ def test_a_contested_band_that_leads_to_the_unexplored_counts_along_its_length()
     _, unknown = steering_map(m)
     assert unknown[3, :4].all()
     assert unknown.sum() == 4
+
+
+def test_resolve_range_is_where_a_cone_arc_becomes_as_wide_as_the_chassis():
+    # W / (2 tan(α/2)): at that range the arc of a cone of aperture α is W wide.
+    import math
+    from types import SimpleNamespace
+
+    from sonarsift.experiment.survey import resolve_range
+
+    world = SimpleNamespace(robot_footprint=(-0.265, 0.185, -0.1885, 0.1885),
+                            config=SimpleNamespace(sonar_aperture=math.radians(25.0)))
+    r = resolve_range(world)
+    assert math.isclose(2 * r * math.tan(math.radians(12.5)), 0.377)
+    assert math.isclose(r, 0.8503, abs_tol=1e-3)

@@ -329,6 +329,15 @@ def approach_cell(xs, ys, driven, clusters, spec: GridSpec, goal=None, *,
 
 
 @dataclass
+class _Turn:
+    """A full turn in place under way: angle still to turn (rad), last heading, steps so far."""
+
+    left: float
+    heading: float
+    steps: int = 0
+
+
+@dataclass
 class _Target:
     xy: tuple[float, float]
     best: float
@@ -381,9 +390,9 @@ class FrontierExplorer:
         # Cells the robot has been within ``resolve_range`` of.
         self._looked = np.zeros(self.spec.shape, bool)
         # Where the robot has turned a full circle before calling the
-        # exploration finished, and the turn under way (angle left, steps, heading).
+        # exploration finished, and the turn under way.
         self._spun: list[tuple[float, float]] = []
-        self._spin: list[float] | None = None
+        self._spin: _Turn | None = None
         # Cells the robot's centre has driven over: it fitted there, so it
         # fits there again, whatever blur the map has put beside the track.
         self._track = np.zeros(self.spec.shape, bool)
@@ -431,10 +440,10 @@ class FrontierExplorer:
         if self.config.resolve_range is not None:
             self._look(pose)
         if self._spin is not None:
-            left, steps, heading = self._spin
-            turned = abs(math.remainder(float(pose[2]) - heading, math.tau))
-            self._spin = [left - turned, steps + 1, float(pose[2])]
-            if left - turned <= 0.0 or steps + 1 > self.config.patience:
+            turn = self._spin
+            turn.left -= abs(math.remainder(float(pose[2]) - turn.heading, math.tau))
+            turn.heading, turn.steps = float(pose[2]), turn.steps + 1
+            if turn.left <= 0.0 or turn.steps > self.config.patience:
                 self._spin = None  # looked all round: plan again on what it saw
             else:
                 return self._guarded(pose, 0.0, float(speed_limits[1]), speed_limits,
@@ -578,7 +587,7 @@ class FrontierExplorer:
                 # the last stop is often at a doorway whose jambs' blur, from
                 # the few readings on the way in, still shuts it.
                 self._spun.append(start)
-                self._spin = [math.tau, 0, float(pose[2])]
+                self._spin = _Turn(left=math.tau, heading=float(pose[2]))
                 self._follower, self.path = None, None
                 return
             self.done = True

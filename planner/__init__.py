@@ -20,6 +20,7 @@ from .follower import FollowerConfig, PathFollower
 from .freespace import (
     clear_discs,
     clearance_grid,
+    components_touching,
     draw_goal,
     draw_start,
     free_for_robot,
@@ -57,6 +58,7 @@ __all__ = [
     "clear_discs",
     "clearance",
     "clearance_grid",
+    "components_touching",
     "coverage_waypoints",
     "crossing_distance",
     "densify",

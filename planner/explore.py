@@ -48,7 +48,7 @@ from ..fusion.types import GridSpec, SonarScan
 from .descent import shortcut
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
-from .freespace import clear_discs
+from .freespace import clear_discs, components_touching
 from .grid import astar, navigation_function
 from .guard import GuardConfig, SafetyGuard
 
@@ -243,11 +243,7 @@ def unresolved_barriers(grid: np.ndarray, unknown: np.ndarray, spec: GridSpec, *
         return np.zeros(grid.shape, bool)
     inside = np.pad(unknown, 1, constant_values=False)
     clear = ndimage.distance_transform_edt(inside)[1:-1, 1:-1] * spec.resolution
-    labels, n = ndimage.label(unknown, structure=_EIGHT)
-    keep = np.zeros(n + 1, bool)
-    keep[np.unique(labels[clear >= room])] = True
-    keep[0] = False
-    roomy = keep[labels]
+    roomy = components_touching(unknown, clear >= room)
     if not roomy.any():
         return np.zeros(grid.shape, bool)
     near = ndimage.binary_dilation(roomy, structure=_EIGHT, iterations=steps,

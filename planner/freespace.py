@@ -32,6 +32,7 @@ from ..fusion.types import GridSpec
 __all__ = [
     "clear_discs",
     "clearance_grid",
+    "components_touching",
     "draw_goal",
     "draw_start",
     "free_for_robot",
@@ -73,6 +74,23 @@ def free_for_robot(occupied: np.ndarray, spec: GridSpec, radius: float, *,
 def _cell(spec: GridSpec, xy) -> tuple[int, int]:
     r, c = spec.world_to_cell(float(xy[0]), float(xy[1]), check=False)
     return int(r), int(c)
+
+
+def components_touching(mask: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """Return the cells of ``mask``'s 8-connected components that hold a ``seeds`` cell.
+
+    Seeds outside ``mask`` are ignored. One labelling pass, so it suits a
+    per-step call (a propagation from the seeds gives the same cells, slower).
+    """
+    mask = np.asarray(mask, dtype=bool)
+    seeds = np.asarray(seeds, dtype=bool)
+    if mask.shape != seeds.shape:
+        raise ValueError(f"mask {mask.shape} and seeds {seeds.shape} differ in shape")
+    labels, n = ndimage.label(mask, structure=_EIGHT)
+    keep = np.zeros(n + 1, bool)
+    keep[labels[seeds & mask]] = True
+    keep[0] = False
+    return keep[labels]
 
 
 def reachable_component(free: np.ndarray, spec: GridSpec, xy, *,

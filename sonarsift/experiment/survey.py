@@ -564,9 +564,7 @@ def steering_map(mapper) -> tuple[np.ndarray, np.ndarray]:
     whichever map steers; DS is the one that says how much is known in a
     cell, not only which way it leans.
     """
-    from scipy import ndimage
-
-    from .. import fusion
+    from .. import fusion, planner
 
     m, _ = mapper.ds_fused()
     betp = fusion.pignistic(m)
@@ -574,11 +572,8 @@ def steering_map(mapper) -> tuple[np.ndarray, np.ndarray]:
     unseen = ignorance >= UNKNOWN_IGNORANCE
     undecided = np.abs(betp - 0.5) <= UNDECIDED_BAND
     weak = undecided & (ignorance >= UNDECIDED_IGNORANCE)
-    labels, n = ndimage.label(unseen | undecided, structure=np.ones((3, 3), bool))
-    reaches = np.zeros(n + 1, bool)
-    reaches[np.unique(labels[unseen])] = True
-    reaches[0] = False
-    unknown = unseen | weak | (undecided & reaches[labels])
+    reaches = planner.components_touching(unseen | undecided, unseen)
+    unknown = unseen | weak | (undecided & reaches)
     return betp, unknown
 
 

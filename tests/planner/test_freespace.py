@@ -13,6 +13,7 @@ from sonarsift.planner import (
     clear_discs,
     clearance,
     clearance_grid,
+    components_touching,
     draw_goal,
     draw_start,
     free_for_robot,
@@ -236,3 +237,18 @@ def test_draw_goal_snaps_a_start_in_a_wall_and_checks_its_arguments():
                           ({"pool": np.ones((3, 3), bool)}, "pool has shape")]:
         with pytest.raises(ValueError, match=match):
             draw_goal(free, SPEC, (0.25, 0.55), rng, **kwargs)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(bool, (9, 11)), arrays(bool, (9, 11)))
+def test_components_touching_equals_a_flood_from_the_seeds(mask, seeds):
+    # The flood (scipy's binary propagation inside the mask) is the definition.
+    from scipy import ndimage
+
+    want = ndimage.binary_propagation(seeds & mask, structure=np.ones((3, 3), bool), mask=mask)
+    np.testing.assert_array_equal(components_touching(mask, seeds), want)
+
+
+def test_components_touching_refuses_shapes_that_differ():
+    with pytest.raises(ValueError, match="shape"):
+        components_touching(np.ones((3, 3), bool), np.ones((3, 4), bool))

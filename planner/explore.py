@@ -618,10 +618,9 @@ class FrontierExplorer:
         yield PotentialField(plan_map, self.spec, self._field_cfg)
         tight = self.config.tight_radius
         if tight is not None and tight < self.config.robot_radius:
-            fld = PotentialField(plan_map, self.spec,
-                                 dataclasses.replace(self._field_cfg, robot_radius=tight))
-            fld.free = fld.free | self._track
-            yield fld
+            yield PotentialField(plan_map, self.spec,
+                                 dataclasses.replace(self._field_cfg, robot_radius=tight),
+                                 passable=self._track)
 
     def _start_free(self, fld: PotentialField, start) -> bool:
         r0, c0 = (int(v) for v in self.spec.world_to_cell(*start, check=False))

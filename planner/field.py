@@ -144,6 +144,11 @@ class PotentialField:
         Field settings (defaults if None).
     goal : (x, y), optional
         Goal of the attractive potential; without one U_att is 0.
+    passable : (H, W) bool, optional
+        Cells a grid path may use whatever the map says around them (the
+        cells a robot's centre has driven over: it fitted there). Added to
+        ``free`` only; the continuous checks (``segment_admissible``, the
+        descent) still go by the inflated map, so nothing shortcuts across them.
 
     Attributes
     ----------
@@ -166,7 +171,8 @@ class PotentialField:
     unique, without the smearing ``np.gradient`` gives across the medial axis.
     """
 
-    def __init__(self, map, spec: GridSpec, config: FieldConfig | None = None, *, goal=None):
+    def __init__(self, map, spec: GridSpec, config: FieldConfig | None = None, *, goal=None,
+                 passable=None):
         cfg = FieldConfig() if config is None else config
         if not isinstance(cfg, FieldConfig):
             raise ValueError(f"config must be a FieldConfig, got {type(cfg).__name__}")
@@ -199,6 +205,12 @@ class PotentialField:
         self.sample_spacing = 0.25 * res
         self.point_margin = sweep_margin(d_half, self.sample_spacing)
         self.free = self.distance > self.grid_margin
+        if passable is not None:
+            passable = np.asarray(passable, dtype=bool)
+            if passable.shape != spec.shape:
+                raise ValueError(f"passable has shape {passable.shape} but its spec has "
+                                 f"shape {spec.shape}")
+            self.free = self.free | passable
         # Every point of a "safe" cell is admissible: ρ is 1-Lipschitz and no
         # point of a cell is farther than res/√2 from its centre.
         self._safe = self.distance - res / np.sqrt(2.0) > self.point_margin

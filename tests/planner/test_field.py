@@ -177,3 +177,22 @@ def test_bad_maps():
         PotentialField(np.zeros((5, 6)), spec, goal=(np.nan, 0.0))
     with pytest.raises(ValueError, match="GridSpec"):
         PotentialField(np.zeros((5, 6)), (5, 6))
+
+
+def test_passable_cells_join_free_and_nothing_else_changes():
+    spec = GridSpec((0.0, 0.0), 0.1, (20, 20))
+    m = np.zeros(spec.shape)
+    m[:, 10] = 1.0                                    # a wall
+    cfg = FieldConfig(robot_radius=0.25)
+    plain = PotentialField(m, spec, cfg)
+    track = np.zeros(spec.shape, bool)
+    track[5, 3:18] = True                             # a track across the wall's inflation
+    fld = PotentialField(m, spec, cfg, passable=track)
+    np.testing.assert_array_equal(fld.free, plain.free | track)
+    assert not plain.free[5, 9]
+    assert fld.free[5, 9]
+    np.testing.assert_array_equal(fld.distance, plain.distance)
+    # The continuous test still goes by the inflated map.
+    assert not fld.segment_admissible(0.35, 0.55, 1.75, 0.55)
+    with pytest.raises(ValueError, match="passable"):
+        PotentialField(m, spec, cfg, passable=track[:-1])

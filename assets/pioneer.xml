@@ -56,7 +56,14 @@
       <site name="base_site" pos="0 0 0" size="0.01" group="4"/>
       <!-- Collision chassis: x [-0.265, 0.185], y ±0.145, z [0.095, 0.245]. -->
       <geom name="chassis" class="collision" type="box" pos="-0.04 0 0.17" size="0.225 0.145 0.075"
-        mass="9"/>
+        mass="5"/>
+      <!-- The batteries ride low at the back, as on a Pioneer: they put the centre of mass
+           d = 0.098 m behind the axle at h = 0.142 m, so the motors' hardest stop (2 x 3 N m
+           on 0.0975 m wheels, 11 kg: 5.6 m/s^2) stays below the tip-over deceleration g d / h
+           (6.8 m/s^2). With the chassis' mass at its centre (d = 0.04 m) a stop from 0.75 m/s
+           pitched the ring 29 degrees, into the floor. Mass only: it touches nothing. -->
+      <geom name="battery_mass" type="box" contype="0" conaffinity="0" group="3" pos="-0.2 0 0.135"
+        size="0.04 0.1 0.04" mass="4"/>
       <geom name="caster" class="caster" pos="-0.2 0 0.04"/>
       <geom name="chassis_visual" class="visual" type="box" pos="-0.04 0 0.17"
         size="0.225 0.145 0.075" material="body_red"/>

@@ -341,6 +341,7 @@ class World:
             )
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
+        self._touched = False  # no step since the reset: collided() looks at the contacts now
         d.qpos[self._qadr : self._qadr + 3] = [pose[0], pose[1], self._floor_z]
         d.qpos[self._qadr + 3 : self._qadr + 7] = yaw_quat(pose[2])
         mujoco.mj_forward(m, d)
@@ -396,7 +397,15 @@ class World:
         wheels = np.array([v - half, v + half]) / self._wheel_radius
         self.data.ctrl[self._act] = np.clip(wheels, -self._ctrl_max, self._ctrl_max)
         nstep = max(1, round(duration / self.model.opt.timestep))
-        mujoco.mj_step(self.model, self.data, nstep)
+        # Contacts are checked after every physics step, not only the last: a
+        # chassis pushed into a wall rocks off it and back within a command, and
+        # a corner can graze a post and leave it between two checks.
+        touched = None
+        for _ in range(nstep):
+            mujoco.mj_step(self.model, self.data)
+            if touched is None:
+                touched = self._obstacle_contact()
+        self._touched = touched
 
     @property
     def robot_footprint(self) -> tuple[float, float, float, float]:
@@ -416,8 +425,18 @@ class World:
         return np.array([q[0], q[1], theta])
 
     def collided(self) -> bool:
-        """Whether any robot geom touches a static geom other than the floor (last physics step)."""
-        return self._obstacle_contact() is not None
+        """Whether a robot geom touched a static geom other than the floor.
+
+        During any physics step of the last :meth:`step`; before the first one
+        after a reset, whether it touches one now.
+        """
+        return self.last_contact is not None
+
+    @property
+    def last_contact(self) -> str | None:
+        """Name of the first static non-floor geom :meth:`collided` saw touched, or None."""
+        hit = self._touched if self._touched is not False else self._obstacle_contact()
+        return None if hit is None else self.model.geom(hit).name
 
     # ----------------------------------------------------------------- sensors
 

@@ -109,7 +109,11 @@ def test_map_of_the_bag_equals_map_of_the_npz(recorded, cli):
     assert a.spec == b.spec
     assert set(a.layers) == set(b.layers)
     for k in a.layers:
-        np.testing.assert_allclose(a.layers[k], b.layers[k], rtol=0, atol=1e-5, err_msg=k)
+        # float32 rounding moves a range by ~1e-7 of itself; a reading that lands
+        # on a bin edge of the calibrated tables changes bin, so a few cells may
+        # differ by a bin's step, never most of the map.
+        differs = np.abs(a.layers[k] - b.layers[k]) > 1e-5
+        assert differs.mean() < 1e-3, (k, int(differs.sum()))
     # The whole difference is the float32 range: round the .npz's and the maps agree exactly.
     rec = fusion.load_recording(d / "run.npz")
     scans = [fusion.SonarScan(ranges=s.ranges.astype(np.float32).astype(np.float64),

@@ -206,6 +206,45 @@ def test_turn_command_turns_omega_times_t(open_world, omega):
     assert np.hypot(*(p1[:2] - [1.0, 2.0])) < 0.02
 
 
+def _tilt_deg(w) -> float:
+    """Angle between the chassis' z axis and the vertical, degrees."""
+    _, qx, qy, _ = w.data.qpos[w._qadr + 3: w._qadr + 7]
+    return math.degrees(math.acos(min(1.0, max(-1.0, 1 - 2 * (qx * qx + qy * qy)))))
+
+
+def test_braking_at_full_torque_cannot_tip_the_base(open_world):
+    """The motors' hardest stop stays below the tip-over deceleration g·d/h.
+
+    Braking pitches the chassis about the wheels' contact line; gravity on
+    the centre of mass, d behind the axle and h above the floor, holds it
+    down up to a deceleration g·d/h. Values read off the compiled model.
+    """
+    w = open_world
+    w.reset((0.0, 0.0, 0.0))
+    m = w.model
+    base = w._base
+    com = w.data.subtree_com[base] - w.data.xpos[base]  # world frame = base frame at θ = 0
+    d, h = -float(com[0]), float(com[2])
+    mass = float(m.body_subtreemass[base])
+    torque = float(m.actuator_forcerange[w._act[0], 1])
+    a_brake = 2 * torque / (w._wheel_radius * mass)
+    assert d > 0 and h > 0
+    assert a_brake < 9.81 * d / h
+
+
+@pytest.mark.parametrize(("v0", "v1"), [(0.75, -0.75), (0.75, 0.0), (-0.75, 0.75), (0.5, -0.2)])
+def test_hard_stops_keep_the_chassis_level(open_world, v0, v1):
+    """A reversal at full speed leaves the ring level: a pitched ring's cones hit the floor."""
+    w = open_world
+    w.reset((2.0, 5.0, 0.0))
+    w.step(v0, 0.0, 1.0)
+    worst = 0.0
+    for _ in range(10):
+        w.step(v1, 0.0, 0.1)
+        worst = max(worst, _tilt_deg(w))
+    assert worst < 1.0
+
+
 def test_speed_is_clipped_to_limits(open_world):
     w = open_world
     w.reset((0.0, 0.0, 0.0))
@@ -235,9 +274,15 @@ def test_collision_with_wall_is_reported(tmp_path):
     path = write(tmp_path, '<geom name="wall" type="box" pos="1.0 0 0.5" size="0.05 2 0.5"/>')
     with make_world(path, start=(0, 0, 0)) as w:
         assert not w.collided()
+        seen = []
         for _ in range(30):
             w.step(0.5, 0.0, 0.1)
-        assert w.collided()
+            seen.append(w.collided())
+        # Pushed into the wall, the chassis rocks on and off it within a command:
+        # every step from the first touch on touched it.
+        first = seen.index(True)
+        assert first < 25 and all(seen[first:])
+        assert w.last_contact == "wall"
         # Chassis front (0.185 m ahead of the axle) stops at the wall face x = 0.95.
         assert w.pose()[0] < 0.95 - 0.185 + 0.02
 

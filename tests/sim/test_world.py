@@ -228,7 +228,8 @@ def test_braking_at_full_torque_cannot_tip_the_base(open_world):
     mass = float(m.body_subtreemass[base])
     torque = float(m.actuator_forcerange[w._act[0], 1])
     a_brake = 2 * torque / (w._wheel_radius * mass)
-    assert d > 0 and h > 0
+    assert d > 0
+    assert h > 0
     assert a_brake < 9.81 * d / h
 
 
@@ -281,7 +282,8 @@ def test_collision_with_wall_is_reported(tmp_path):
         # Pushed into the wall, the chassis rocks on and off it within a command:
         # every step from the first touch on touched it.
         first = seen.index(True)
-        assert first < 25 and all(seen[first:])
+        assert first < 25
+        assert all(seen[first:])
         assert w.last_contact == "wall"
         # Chassis front (0.185 m ahead of the axle) stops at the wall face x = 0.95.
         assert w.pose()[0] < 0.95 - 0.185 + 0.02

@@ -1,8 +1,9 @@
 """How often the autopilot reaches the goal on random office tasks, and what its parts buy.
 
 Runs ``sim.PotentialFieldPolicy`` on ``sonarsift/OfficeNav-v0`` tasks drawn by
-``reset(seed=k)``, k = 0 … n−1 (SIFT on, stereo every 3 steps, at most 500
-steps, the ids' episode length, unless ``--max-steps``), on the office or
+``reset(seed=k)``, k = 0 … n−1 (SIFT on, stereo every 3 steps, the env's
+episode length: at least 500 steps and three times the shortest route at top
+speed, unless ``--max-steps``), on the office or
 scene families (``--scenes office corridor maze``), for both fusion methods,
 with the full policy and with one part taken out at a time:
 
@@ -17,8 +18,9 @@ with the full policy and with one part taken out at a time:
   its distance with the map's obstacles ignored, not through the map's weakest
   barrier).
 
-Each row: variant, fusion method, reached / collided / timed out, and the
-seeds that did not reach the goal.
+Each row: variant, fusion method, reached / collided / timed out, how many
+were reached within 500 steps (the episode length before it followed the
+route), and the seeds that did not reach the goal.
 
 Run ``python -m sonarsift.benchmarks.study_autopilot`` (minutes per variant on 2 cores
 with 30 tasks; ``--variants full no_guard``, ``--tasks 10``, ``--guard-margin 0.05``,
@@ -51,19 +53,22 @@ def _episode(job: tuple) -> tuple:
     variant, fusion, scene, seed, margin, use_sift, max_steps = job
     kwargs = {} if margin is None else {"guard_margin": margin}
     kwargs.update(VARIANT_SWITCHES[variant])
-    limit = {} if max_steps is None else {"max_episode_steps": max_steps}
+    limit = {} if max_steps is None else {"max_steps": max_steps}
     env = gym.make("sonarsift/OfficeNav-v0", scene=scene, fusion=fusion, use_sift=use_sift,
                    stereo_every=3, **limit)
     try:
         policy = sim.PotentialFieldPolicy(env, **kwargs)
         obs, info = env.reset(seed=seed)
+        steps = 0
         while True:
             obs, _, terminated, truncated, info = env.step(policy(obs))
+            steps += 1
             if terminated or truncated:
                 break
     finally:
         env.close()
-    return variant, fusion, scene, seed, bool(info["success"]), bool(info["collision"])
+    return (variant, fusion, scene, seed, bool(info["success"]), bool(info["collision"]),
+            steps)
 
 
 def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
@@ -73,7 +78,7 @@ def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
 
     ``guard_margin`` overrides the policy's default margin (not for ``no_guard``);
     ``scenes`` are env scenes (``office`` or scene families: a new layout per
-    task), ``tasks`` tasks each; ``max_steps`` overrides the ids' episode
+    task), ``tasks`` tasks each; ``max_steps`` overrides the env's episode
     length (to tell a slow drive from a stuck one).
     """
     jobs = [(v, f, sc, k, guard_margin, use_sift, max_steps) for v in variants
@@ -91,6 +96,7 @@ def run(variants=VARIANTS, tasks: int = 30, workers: int = 2,
                 variant=v, fusion=f, tasks=len(rs),
                 reached=sum(r[4] for r in rs), collided=sum(r[5] for r in rs),
                 timed_out=sum(not r[4] and not r[5] for r in rs),
+                reached_500=sum(r[4] and r[6] <= 500 for r in rs),
                 failed_seeds=[f"{r[2]}:{r[3]}" for r in rs if not r[4]],
             ))
     return rows
@@ -107,11 +113,12 @@ if __name__ == "__main__":
                     help="env scenes: office and/or scene families (default: office)")
     ap.add_argument("--no-sift", action="store_true", help="sonar only (no stereo)")
     ap.add_argument("--max-steps", type=int, default=None,
-                    help="episode length in steps (default: the ids' registered length)")
+                    help="episode length in steps (default: the env's, from the route)")
     a = ap.parse_args()
-    print(f"{'variant':<12} {'fusion':<6} {'reached':>8} {'collided':>9} {'timed out':>10}  "
-          "failed seeds")
+    print(f"{'variant':<12} {'fusion':<6} {'reached':>8} {'collided':>9} {'timed out':>10} "
+          f"{'in 500':>7}  failed seeds")
     for r in run(a.variants, a.tasks, a.workers, a.guard_margin, a.scenes, not a.no_sift,
                  a.max_steps):
         print(f"{r['variant']:<12} {r['fusion']:<6} {r['reached']:>5}/{r['tasks']:<2} "
-              f"{r['collided']:>9} {r['timed_out']:>10}  {r['failed_seeds']}")
+              f"{r['collided']:>9} {r['timed_out']:>10} {r['reached_500']:>7}  "
+              f"{r['failed_seeds']}")

@@ -35,6 +35,11 @@ __all__ = [
     "make_world",
     "robot_geometry",
 ]
-from ._register import OfficeNavEnv, PotentialFieldPolicy  # noqa: E402  (registers the gym ids)
+from ._register import (  # noqa: E402  (registers the gym ids)
+    MIN_EPISODE_STEPS,
+    ROUTE_TIME_FACTOR,
+    OfficeNavEnv,
+    PotentialFieldPolicy,
+)
 
-__all__ += ["OfficeNavEnv", "PotentialFieldPolicy"]
+__all__ += ["MIN_EPISODE_STEPS", "ROUTE_TIME_FACTOR", "OfficeNavEnv", "PotentialFieldPolicy"]

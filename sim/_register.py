@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-from .._gymnasium import ENV_IDS, MAX_EPISODE_STEPS, register_envs
+from .._gymnasium import ENV_IDS, MIN_EPISODE_STEPS, ROUTE_TIME_FACTOR, register_envs
 from .env import OfficeNavEnv
 from .policy import PotentialFieldPolicy
 
-__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "OfficeNavEnv", "PotentialFieldPolicy", "register_envs"]
+__all__ = [
+           "ENV_IDS",
+           "MIN_EPISODE_STEPS",
+           "ROUTE_TIME_FACTOR",
+           "OfficeNavEnv",
+           "PotentialFieldPolicy",
+           "register_envs",
+]
 
 register_envs()

@@ -44,9 +44,11 @@ import numpy as np
 from gymnasium import spaces
 
 from .. import fusion
+from .._gymnasium import MIN_EPISODE_STEPS, ROUTE_TIME_FACTOR
 from ..fusion import GridSpec, Landmarks, SonarModel, SonarScan
 from ..fusion.sonar import INVERSE_MODELS
 from ..planner import freespace
+from ..planner.grid import navigation_function
 from . import _gl, mapview
 from .robot import robot_geometry
 from .scene import SCENE_FAMILIES
@@ -286,10 +288,14 @@ class OfficeNavEnv(gym.Env):
 
     ``terminated`` when the goal is reached (distance ≤ ``goal_tolerance``,
     ``info["success"]``) or the robot collides (``info["collision"]``).
-    ``truncated`` is left to the ``TimeLimit`` wrapper (``max_episode_steps``
-    set at registration: 500 for both ids). Map metrics
-    (``info["metrics"]``) come every ``metrics_every`` steps, on the
-    terminating step and on the step the TimeLimit will truncate.
+    ``truncated`` after ``max_steps`` steps: by default the larger of
+    ``MIN_EPISODE_STEPS`` (500: 50 s, three crossings of the office at top
+    speed) and ``ROUTE_TIME_FACTOR`` (3) times the time the task's shortest
+    route takes at top speed, that route measured on the ground truth at
+    ``robot_radius`` (``reset``'s ``info["route_length"]``, ``info["max_steps"]``).
+    The ids register no ``max_episode_steps``; one given to ``gymnasium.make``
+    adds a ``TimeLimit`` on top. Map metrics (``info["metrics"]``) come every
+    ``metrics_every`` steps, on the terminating step and on the last step.
 
     ## Arguments
 
@@ -310,6 +316,7 @@ class OfficeNavEnv(gym.Env):
     | ``world_config``      | None       | a ``sim.WorldConfig`` (None: defaults)           |
     | ``control_dt``        | 0.1        | simulated seconds per step                       |
     | ``metrics_every``     | 50         | map metrics in ``info`` every n ≥ 1 steps        |
+    | ``max_steps``         | None       | episode length, steps ≥ 1; None: from the route  |
     | ``goal_tolerance``    | 0.3        | success radius around the goal, m                |
     | ``robot_radius``      | None       | start/goal clearance, autopilot inflation, m     |
     | ``min_goal_distance`` | 2.0        | drawn goals at least this far where possible, m  |
@@ -352,6 +359,7 @@ class OfficeNavEnv(gym.Env):
         world_config: WorldConfig | None = None,
         control_dt: float = 0.1,
         metrics_every: int = 50,
+        max_steps: int | None = None,
         goal_tolerance: float = 0.3,
         robot_radius: float | None = None,
         min_goal_distance: float = 2.0,
@@ -395,6 +403,8 @@ class OfficeNavEnv(gym.Env):
         self._res = _check_number("map_resolution", map_resolution, low=0.0, strict=True)
         self._control_dt = _check_number("control_dt", control_dt, low=0.0, strict=True)
         self._metrics_every = _check_int("metrics_every", metrics_every, low=1)
+        self._max_steps_arg = None if max_steps is None else _check_int("max_steps", max_steps,
+                                                                        low=1)
         self._goal_tol = _check_number("goal_tolerance", goal_tolerance, low=0.0, strict=True)
         if robot_radius is None:
             # The chassis' circumscribed radius, from its MJCF: a robot turning
@@ -448,6 +458,7 @@ class OfficeNavEnv(gym.Env):
         self._mapper: fusion.Mapper | None = None
         self._goal = np.zeros(2)
         self._steps = 0
+        self._limit = MIN_EPISODE_STEPS
         self._episode = 0
         self._dist = 0.0
         self._scan = None
@@ -508,6 +519,12 @@ class OfficeNavEnv(gym.Env):
             kw["low_band"] = world.low_band
         self._mapper = fusion.Mapper(grid.spec, sonar_model=self._sonar_model, **kw)
         self._steps = 0
+        route = self._route_length(grid, start, goal)
+        if self._max_steps_arg is not None:
+            self._limit = self._max_steps_arg
+        else:
+            drive = route / (self._v_max * self._control_dt) if math.isfinite(route) else 0.0
+            self._limit = max(MIN_EPISODE_STEPS, math.ceil(ROUTE_TIME_FACTOR * drive))
         self._episode += 1
         self._landmarks = []
         self._frame = None
@@ -517,8 +534,25 @@ class OfficeNavEnv(gym.Env):
         self._sense()
         self._dist = self._goal_distance()
         info = {"success": False, "collision": False, "distance": self._dist,
-                "start": np.asarray(start, np.float64), "goal": self._goal.copy()}
+                "start": np.asarray(start, np.float64), "goal": self._goal.copy(),
+                "route_length": route, "max_steps": self._limit}
         return self._observation(), info
+
+    @staticmethod
+    def _route_length(grid: _Grid, start, goal) -> float:
+        """Shortest route (m) from start to goal on the ground truth's free space; inf if none."""
+        cells = [grid.spec.world_to_cell(float(p[0]), float(p[1]), check=False)
+                 for p in (start, goal)]
+        (sr, sc), (gr, gc) = ((int(r), int(c)) for r, c in cells)
+        h, w = grid.spec.shape
+        if not (0 <= sr < h and 0 <= sc < w and 0 <= gr < h and 0 <= gc < w):
+            return math.inf
+        return float(navigation_function(grid.free, grid.spec, (gr, gc))[sr, sc])
+
+    @property
+    def max_steps(self) -> int:
+        """Steps the current episode may take before it is truncated (see *Episode End*)."""
+        return self._limit
 
     def step(self, action):
         """Apply one action for ``control_dt`` seconds, sense, map, and score.
@@ -556,11 +590,12 @@ class OfficeNavEnv(gym.Env):
             "reward_parts": parts,
             "landmarks": len(self._landmarks[-1]) if self._landmarks else 0,
         }
+        truncated = not terminated and self._steps >= self._limit
         limit = self.spec.max_episode_steps if self.spec is not None else None
-        last = terminated or (limit is not None and self._steps >= limit)
+        last = terminated or truncated or (limit is not None and self._steps >= limit)
         if last or self._steps % self._metrics_every == 0:
             info["metrics"] = self.map_metrics()
-        return self._observation(), reward, terminated, False, info
+        return self._observation(), reward, terminated, truncated, info
 
     def render(self):
         """Top-down picture of the selected map with the robot, and the left camera view.

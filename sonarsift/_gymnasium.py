@@ -3,18 +3,25 @@
 One registration per scene, as Gymnasium-Robotics does per maze; both ids build
 :class:`sonarsift.sim.OfficeNavEnv` (named by string, so nothing heavy is
 imported until an env is made), and every keyword argument of it can be passed
-to ``gymnasium.make``. ``truncated`` comes from the ``TimeLimit`` wrapper that
-``max_episode_steps`` adds. ``make_vec`` goes through the vector entry point,
-which starts asynchronous workers the way that is safe after rendering.
+to ``gymnasium.make``. The env truncates its own episodes (see
+:data:`MIN_EPISODE_STEPS`), so the ids register no ``max_episode_steps``; one
+given to ``make`` adds Gymnasium's ``TimeLimit`` on top. ``make_vec`` goes through
+the vector entry point, which starts asynchronous workers the way that is safe
+after rendering.
 """
 
 from __future__ import annotations
 
-__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "register_envs"]
+__all__ = ["ENV_IDS", "MIN_EPISODE_STEPS", "ROUTE_TIME_FACTOR", "register_envs"]
 
-#: Steps before the TimeLimit truncates an episode (50 s at the default 0.1 s step:
-#: about three crossings of the 10 m x 8 m office at the robot's top speed).
-MAX_EPISODE_STEPS = 500
+#: Fewest steps an episode gets before it is truncated (50 s at the default 0.1 s
+#: step: about three crossings of the 10 m x 8 m office at the robot's top speed).
+MIN_EPISODE_STEPS = 500
+#: An episode also gets this many times the time its shortest route (on the ground
+#: truth, at the robot's radius) takes at top speed: the office's three crossings,
+#: counted on the task's own route, so a 30 m maze route is not cut off after 37 m
+#: of driving. The policy never sees the route; it only sets the clock.
+ROUTE_TIME_FACTOR = 3.0
 
 #: Registered ids and the scene each one builds.
 ENV_IDS = {
@@ -38,6 +45,5 @@ def register_envs() -> None:
             id=env_id,
             entry_point="sonarsift.sim.env:OfficeNavEnv",
             vector_entry_point="sonarsift.sim.vector:make_vector_env",
-            max_episode_steps=MAX_EPISODE_STEPS,
             kwargs={"scene": scene},
         )

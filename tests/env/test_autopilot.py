@@ -14,7 +14,7 @@ from sonarsift import sim
 def _drive(env, policy, start, goal, seed):
     obs, _ = env.reset(seed=seed, options={"start": start, "goal": goal})
     info = {}
-    for _ in range(env.spec.max_episode_steps):
+    for _ in range(env.unwrapped.max_steps):
         action = policy(obs)
         assert action.shape == (2,)
         assert np.all(np.abs(action) <= 1.0)

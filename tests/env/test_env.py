@@ -26,10 +26,12 @@ def make(env_id="sonarsift/OfficeNav-v0", **kwargs):
 # ----------------------------------------------------------------- registry
 
 
-def test_ids_registered_with_time_limit():
+def test_ids_registered_without_a_time_limit_wrapper():
+    # The env truncates by its own rule (docs/env.md); make(max_episode_steps=)
+    # still adds Gymnasium's TimeLimit.
     for env_id in IDS:
         spec = gym.spec(env_id)
-        assert spec.max_episode_steps == 500  # docs/env.md
+        assert spec.max_episode_steps is None
         assert spec.entry_point == "sonarsift.sim.env:OfficeNavEnv"
         assert spec.vector_entry_point == "sonarsift.sim.vector:make_vector_env"
     assert "OfficeNavEnv" in sim.__all__
@@ -428,3 +430,47 @@ def test_low_map_follows_the_low_band_switch():
     assert env.unwrapped.low_map() is None
     assert env.unwrapped.mapper.low_band is None
     env.close()
+
+
+# ----------------------------------------------------------------- episode length
+
+
+@pytest.fixture(scope="module")
+def hall(tmp_path_factory):
+    """An empty 20 m x 3 m floor: the shortest route between two points on a row is their gap."""
+    path = tmp_path_factory.mktemp("hall") / "hall.xml"
+    path.write_text("""<mujoco model="hall">
+  <worldbody>
+    <light name="lamp" pos="10 1.5 5" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="10 1.5 0.05" pos="10 1.5 0"/>
+  </worldbody>
+</mujoco>
+""")
+    return path
+
+
+@pytest.mark.parametrize(("goal_x", "route"), [(19.05, 18.0), (3.05, 2.0)])
+def test_episode_length_follows_the_route(hall, goal_x, route):
+    env = make(scene=str(hall), use_sift=False)
+    try:
+        _, info = env.reset(seed=0, options={"start": (1.05, 1.45, 0.0), "goal": (goal_x, 1.45)})
+        assert info["route_length"] == pytest.approx(route, abs=1e-9)
+        u = env.unwrapped
+        drive = route / (u.world.config.max_linear_speed * u.control_dt)
+        want = max(sim.MIN_EPISODE_STEPS, math.ceil(sim.ROUTE_TIME_FACTOR * drive))
+        assert info["max_steps"] == want == u.max_steps
+        assert want == (720 if route > 10 else 500)
+    finally:
+        env.close()
+
+
+def test_max_steps_truncates_and_is_checked(hall):
+    env = make(scene=str(hall), use_sift=False, max_steps=3)
+    try:
+        env.reset(seed=0, options={"start": (1.05, 1.45, 0.0), "goal": (19.05, 1.45)})
+        flags = [env.step(np.zeros(2, np.float32))[2:4] for _ in range(3)]
+        assert flags == [(False, False), (False, False), (False, True)]
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="max_steps"):
+        make(scene=str(hall), max_steps=0)

@@ -235,7 +235,7 @@ def test_vector_entry_point_gets_what_make_vec_passes(env_id, scene_prefix):
 def test_vector_entry_point_default_time_limit_and_autoreset_mode():
     envs = gym.make_vec("sonarsift/OfficeNav-v0", num_envs=1, vectorization="sync",
                         use_sift=False, autoreset_mode="SameStep")
-    assert envs.envs[0].spec.max_episode_steps == 500  # the registered limit
+    assert envs.envs[0].spec.max_episode_steps is None  # the env's own limit
     assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     envs.close()
 

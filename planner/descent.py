@@ -28,6 +28,7 @@ plain steepest descent.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time
@@ -70,7 +71,11 @@ class PlannerConfig:
     max_steps : int, default 20000
         Budget: descent steps plus random-walk and fallback moves.
     tolerance : float, default 0.1
-        The plan has reached the goal within this distance, metres.
+        The plan has reached the goal within this distance, metres. A goal
+        the robot may not stand on is planned to the nearest admissible point
+        within it instead, as nav2's planners take their
+        ``tolerance`` (the path then ends within it of the goal);
+        ``goal_blocked`` only when there is none.
     escape : bool, default True
         Escape local minima (random walks, then the navigation function);
         False is the paper's plain steepest descent.
@@ -183,6 +188,7 @@ class _Descent:
         self.steps = 0
         self.rng = np.random.default_rng(cfg.seed)
         self._nav: np.ndarray | None = None
+        self._nav_cell: tuple[int, int] | None = None
         gr, gc = self.spec.world_to_cell(*self.goal)
         self.goal_cell = (int(gr), int(gc))
         # Scalar access to the arrays the inner loop reads.
@@ -251,8 +257,20 @@ class _Descent:
 
     def nav(self) -> np.ndarray:
         if self._nav is None:
-            self._nav = navigation_function(self.f.free, self.spec, self.goal_cell)
+            self._nav = navigation_function(self.f.free, self.spec, self.nav_cell())
         return self._nav
+
+    def nav_cell(self) -> tuple[int, int]:
+        """Return the free cell the wavefront starts from: the goal's, else one in line of it.
+
+        A goal near an obstacle may be admissible while its cell's centre is
+        not free; a wavefront from that cell reaches nothing.
+        """
+        if self._nav_cell is None:
+            r, c = self.goal_cell
+            near = None if self.f.free[r, c] else self.to_grid(*self.goal)
+            self._nav_cell = (r, c) if near is None else near
+        return self._nav_cell
 
     def to_grid(self, x: float, y: float) -> tuple[int, int] | None:
         """Find a free cell whose centre the robot can step to from (x, y), or None."""
@@ -322,7 +340,8 @@ class _Descent:
         if not np.isfinite(nav[r, c]):
             return False
         self.move_to_cell(r, c)
-        while (r, c) != self.goal_cell and self.steps < self.cfg.max_steps:
+        target = self.nav_cell()
+        while (r, c) != target and self.steps < self.cfg.max_steps:
             best, br, bc = nav[r, c], r, c
             for dr, dc in _NB8:
                 rr, cc = r + dr, c + dc
@@ -330,6 +349,10 @@ class _Descent:
                     best, br, bc = nav[rr, cc], rr, cc
             r, c = br, bc
             self.move_to_cell(r, c)
+        if (r, c) == target and (self.xs[-1], self.ys[-1]) != self.goal and \
+                self.f.segment_admissible(self.xs[-1], self.ys[-1], *self.goal):
+            self.add(*self.goal)  # the last stretch off the cell grid, in line of sight
+            self.steps += 1
         return True
 
     # ------------------------------------------------------------ descent
@@ -424,8 +447,9 @@ def plan(
     -------
     PlanResult
         ``status`` is ``outside_map`` if start or goal is off the grid,
-        ``start_blocked`` / ``goal_blocked`` if it lies within the robot radius
-        of an obstacle, else how the descent ended.
+        ``start_blocked`` if it lies within the robot radius of an obstacle,
+        ``goal_blocked`` if the goal does and no admissible point lies
+        within ``tolerance`` of it, else how the descent ended.
     """
     t0 = time.perf_counter()
     cfg = PlannerConfig() if config is None else config
@@ -453,7 +477,15 @@ def plan(
     if not fld.admissible(*start):
         return done([start], PlanStatus.START_BLOCKED)
     if not fld.admissible(*goal):
-        return done([start], PlanStatus.GOAL_BLOCKED)
+        near = _admissible_near(fld, goal, cfg.tolerance)
+        if near is None:
+            return done([start], PlanStatus.GOAL_BLOCKED)
+        # Plan to the admissible cell instead; what is left of the tolerance
+        # keeps the path's end within ``tolerance`` of the goal asked for.
+        gap = math.hypot(near[0] - goal[0], near[1] - goal[1])
+        goal = np.array(near)
+        fld = fld.with_goal(goal)
+        cfg = dataclasses.replace(cfg, tolerance=cfg.tolerance - gap)
 
     run = _Descent(fld, goal, cfg)
     run.add(float(start[0]), float(start[1]))
@@ -492,6 +524,30 @@ def plan(
     if cfg.smooth:
         path = shortcut(path, fld)
     return done(path, status, escapes)
+
+
+#: Points per tolerance radius at which :func:`_admissible_near` looks for an
+#: admissible stand-in goal (admissibility is continuous, not per cell).
+_NEAR_SAMPLES = 8
+
+
+def _admissible_near(fld: PotentialField, goal, tolerance: float) -> tuple[float, float] | None:
+    """Return the admissible point nearest ``goal``, nearer than ``tolerance``, or None.
+
+    Looked for on a square lattice of spacing ``tolerance / 8`` about the goal.
+    """
+    step = tolerance / _NEAR_SAMPLES
+    k = np.arange(-_NEAR_SAMPLES, _NEAR_SAMPLES + 1) * step
+    dx, dy = np.meshgrid(k, k)
+    d = np.hypot(dx, dy).ravel()
+    order = np.argsort(d, kind="stable")
+    for i in order:
+        if d[i] >= tolerance:
+            break
+        x, y = float(goal[0] + dx.flat[i]), float(goal[1] + dy.flat[i])
+        if fld.admissible(x, y):
+            return x, y
+    return None
 
 
 def shortcut(path, field: PotentialField) -> np.ndarray:

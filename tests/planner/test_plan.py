@@ -301,3 +301,35 @@ def test_shortcut_bad_inputs(room):
         shortcut(np.zeros((3, 2)), m)
     with pytest.raises(ValueError, match="smooth"):
         PlannerConfig(smooth="yes")
+
+
+def test_goal_inside_the_inflation_is_planned_to_within_tolerance(room):
+    """As nav2's planners take their tolerance: the path ends on an admissible
+    point within ``tolerance`` of a goal the robot may not stand on."""
+    m, spec = room
+    box(m, spec, 4.0, 4.0, 5.0, 5.0)
+    occ = m > 0.5
+    tol = PlannerConfig().tolerance
+    fld = PotentialField(m, spec, FieldConfig(robot_radius=R))
+    y = 4.55
+    # The edge of the admissible set along this row, by bisection.
+    lo, hi = 5.0, 6.0
+    assert not fld.admissible(lo, y)
+    assert fld.admissible(hi, y)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if not fld.admissible(mid, y) else (lo, mid)
+    for inset in (0.02, 0.05, 0.08):
+        goal = (lo - inset, y)
+        assert not fld.admissible(*goal)
+        res = plan(m, spec, (8.0, 8.0), goal)
+        assert res.reached, goal
+        end = res.path[-1]
+        # The admissible point (hi, y) lies inset + ε away; the nearest may be nearer.
+        assert np.hypot(end[0] - goal[0], end[1] - goal[1]) <= inset + tol / 8 + 1e-9
+        assert fld.admissible(*end)
+        assert_clear(res.path, occ, spec)
+    # Nothing admissible within the tolerance: still blocked.
+    far = (lo - tol - 0.02, y)
+    assert brute_clearance(np.array([far]), occ, spec)[0] < R
+    assert plan(m, spec, (8.0, 8.0), far).status is PlanStatus.GOAL_BLOCKED

@@ -4,7 +4,9 @@ Runs the exploring survey (``sonarsift.experiment.run_survey``, fast preset,
 the presets' models) on generated scenes of each family, layout seeds
 0 … n−1, with one guard setting per variant:
 
-* ``echoes``: ``GuardConfig()`` (the default: the latest scan's echo arcs);
+* ``echoes``: ``GuardConfig()`` (the default: the echo arcs, remembered
+  within ``memory`` of the chassis until a newer reading sees past them);
+* ``latest``: ``GuardConfig(memory=None)``: the latest scan's echo arcs only;
 * ``blind``: ``GuardConfig(map_zone=min_range + res/2)``: the map's occupied
   cells too, within the sonar ring's blind zone of the chassis;
 * ``map1m``: ``GuardConfig(map_zone=1.0)``: the map's occupied cells within
@@ -24,12 +26,12 @@ import argparse
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 
-VARIANTS = ("echoes", "blind", "map1m")
+VARIANTS = ("echoes", "latest", "blind", "map1m")
 FAMILIES = ("corridor", "clutter", "maze", "rooms")
 
 
 def _zone(variant: str, world, preset) -> float | None:
-    if variant == "echoes":
+    if variant in ("echoes", "latest"):
         return None
     if variant == "blind":
         return float(world.config.sonar_min_range) + 0.5 * preset.resolution
@@ -51,7 +53,8 @@ def _survey(job: tuple) -> dict:
     variant, family, layout = job
     preset = get_preset("fast", survey="explore")
     world = make_survey_world(family, seed=0, layout_seed=layout, preset=preset)
-    guard = planner.GuardConfig(map_zone=_zone(variant, world, preset))
+    guard = planner.GuardConfig(map_zone=_zone(variant, world, preset),
+                                **({"memory": None} if variant == "latest" else {}))
     survey = run_survey(world, preset, progress=False, guard_config=guard)
     m = survey_metrics(survey, explore_radii(world)[1])
     world.close()

@@ -16,7 +16,10 @@ the whole arc of its cone (:func:`echo_arc_points`): like nav2's collision
 monitor, the guard reads the raw sensor, not the map. An obstacle the ring
 sees cannot get inside its blind zone by the robot's own motion, because the
 sweep vetoes the approach while the echo is still beyond the minimum range;
-what only the map knows is the planner's business (its inflation). With
+what only the map knows is the planner's business (its inflation). The
+ring has gaps, though, and a turn can carry a seen obstacle into one, so past
+echoes are remembered near the chassis until a newer reading sees past them
+(``GuardConfig.memory``). With
 ``GuardConfig.map_zone`` the cells a map calls occupied within that distance
 of the chassis count too (:func:`occupied_points_near`, half a cell nearer
 than their centres), and without a scan the map within 1 m stands in for it.
@@ -42,6 +45,7 @@ __all__ = [
     "echo_arc_points",
     "footprint_distances",
     "occupied_points_near",
+    "seen_past",
 ]
 
 #: Distance from the chassis (m) within which ``low_grid`` cells count: the
@@ -49,6 +53,12 @@ __all__ = [
 LOW_ZONE = 1.0
 #: Points sampled across each sonar cone's arc by :func:`echo_arc_points`.
 ARC_SAMPLES = 5
+#: How much farther than a remembered echo point a cone's echo must be to clear
+#: it (m): a cell of the 5 cm maps, several times the fast preset's range noise
+#: at the guard's distances.
+CLEAR_TOLERANCE = 0.05
+#: Remembered echo points closer than this (m) are merged.
+MEMORY_SPACING = 0.01
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,19 @@ class GuardConfig:
         Speed of the creep and back-off alternatives, as a fraction of ``v_max``.
     min_turn_fraction : float, default 0.5
         Slowest turn-in-place alternative, as a fraction of ``w_max``.
+    memory : float or None, default 0.5
+        Remember echoes (their arc points) for as long as they lie within
+        this distance (m) of the chassis and no newer reading contradicts
+        them; None: the latest scan alone. The ring has gaps (15° between
+        the 50° and 90° transducers on each side, front and back), and a
+        stop or a turn can carry an obstacle the ring saw into one: a table
+        leg seen at 0.12 m went unseen as the robot turned in place, and the
+        chassis' corner swung into it. A remembered point is dropped when a
+        cone holding it reads an echo farther than it (by ``CLEAR_TOLERANCE``):
+        that cone sees past it; a cone with no echo clears nothing (a
+        dropout or a specular miss says nothing). 0.5 m is more than one
+        horizon's sweep at top speed (0.75 m/s × 0.3 s) plus the margin, so
+        a point is kept for as long as the robot could reach it.
     map_zone : float or None, default None
         Also keep the chassis off the map's occupied cells at most this far
         (m) from it; None: the echoes alone. Map cells next to the chassis are
@@ -84,9 +107,14 @@ class GuardConfig:
     step: float = 0.05
     creep_fraction: float = 0.25
     min_turn_fraction: float = 0.5
+    memory: float | None = 0.5
     map_zone: float | None = None
 
     def __post_init__(self) -> None:
+        if self.memory is not None and not (
+                isinstance(self.memory, int | float) and not isinstance(self.memory, bool)
+                and math.isfinite(self.memory) and self.memory > 0):
+            raise ValueError(f"GuardConfig.memory must be None or > 0, got {self.memory!r}")
         if self.map_zone is not None and not (
                 isinstance(self.map_zone, int | float) and not isinstance(self.map_zone, bool)
                 and math.isfinite(self.map_zone) and self.map_zone >= 0):
@@ -140,6 +168,25 @@ def echo_arc_points(scan: SonarScan | None) -> np.ndarray | None:
     return np.stack([x.ravel(), y.ravel()], axis=1)
 
 
+def seen_past(points: np.ndarray, scan: SonarScan) -> np.ndarray:
+    """Which points some cone of ``scan`` sees past: inside its aperture, nearer than its echo.
+
+    Nearer by more than :data:`CLEAR_TOLERANCE`; cones with no echo see past nothing.
+    """
+    out = np.zeros(len(points), bool)
+    r = np.asarray(scan.ranges, dtype=np.float64)
+    ok = ~np.asarray(scan.no_echo, bool) & np.isfinite(r)
+    if not ok.any() or not len(points):
+        return out
+    poses = np.asarray(scan.poses, dtype=np.float64)[ok]
+    dx = points[None, :, 0] - poses[:, 0:1]
+    dy = points[None, :, 1] - poses[:, 1:2]
+    off = np.angle(np.exp(1j * (np.arctan2(dy, dx) - poses[:, 2:3])))
+    inside = np.abs(off) <= 0.5 * float(scan.aperture) + 1e-9  # its own arc's ends included
+    nearer = np.hypot(dx, dy) < r[ok, None] - CLEAR_TOLERANCE
+    return (inside & nearer).any(axis=0)
+
+
 def occupied_points_near(grid: np.ndarray, spec: GridSpec, pose, *, radius: float,
                          threshold: float, box=None,
                          within: float | None = None) -> np.ndarray | None:
@@ -189,6 +236,7 @@ class SafetyGuard:
         self.box = b
         self.config = config if config is not None else GuardConfig()
         self._last: int | None = None
+        self._memory = np.empty((0, 2))
 
     def sweep(self, clearance, pose, v: float, omega: float) -> float:
         """Smallest ``clearance(pose)`` over the poses of ``(v, ω)`` held for the horizon."""
@@ -217,7 +265,10 @@ class SafetyGuard:
         obstacles under the ring, which no echo shows; its cells at or above
         ``threshold`` within :data:`LOW_ZONE` of the chassis always count.
         """
-        points = [(echo_arc_points(scan), 0.0)]
+        echoes = echo_arc_points(scan)
+        if self.config.memory is not None:
+            echoes = self._remember(pose, scan, echoes)
+        points = [(echoes, 0.0)]
         if low_grid is not None and spec is not None:
             low = occupied_points_near(low_grid, spec, pose, radius=LOW_ZONE + 0.5,
                                        threshold=threshold, box=self.box, within=LOW_ZONE)
@@ -280,6 +331,28 @@ class SafetyGuard:
         self._last = None
         return 0.0, 0.0
 
+    def _remember(self, pose, scan: SonarScan | None, echoes: np.ndarray | None) -> np.ndarray:
+        """Update the remembered echo points with this scan; return them (the scan's included)."""
+        mem = self._memory
+        if scan is not None and len(mem):
+            mem = mem[~seen_past(mem, scan)]
+        if echoes is not None:
+            mem = np.concatenate([mem, echoes])
+        if len(mem):
+            mem = mem[footprint_distances(mem, pose, self.box) <= self.config.memory]
+            # One point per centimetre: a robot standing still re-reads the same echoes.
+            _, first = np.unique(np.round(mem / MEMORY_SPACING).astype(np.int64), axis=0,
+                                 return_index=True)
+            mem = mem[np.sort(first)]
+        self._memory = mem
+        return mem
+
+    @property
+    def memory(self) -> np.ndarray:
+        """The remembered echo points, world (x, y), ``(N, 2)`` (a copy)."""
+        return self._memory.copy()
+
     def reset(self) -> None:
-        """Forget the way the last run of vetoes went (a new path or episode)."""
+        """Forget the remembered echoes and the way the last run of vetoes went (a new episode)."""
         self._last = None
+        self._memory = np.empty((0, 2))

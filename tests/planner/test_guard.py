@@ -236,3 +236,69 @@ def test_config_is_checked(bad):
 def test_box_is_checked():
     with pytest.raises(ValueError, match="box"):
         SafetyGuard((0.2, -0.2, -0.1, 0.1))
+
+
+# ----------------------------------------------------------------- echo memory
+
+# A post 0.04 m off the right face, behind the axle: turning left in place
+# swings the rear-right corner into it within the horizon (hand geometry: the
+# face point at the post's radius sits 18° clockwise of it; 0.3 s at 1.5 rad/s
+# turns 26°).
+POST = np.array([-0.1, -0.19])
+
+
+def _one_cone(at, aim, rng, no_echo=False):
+    """One narrow cone at ``at`` aimed at ``aim``, reading ``rng``."""
+    at, aim = np.asarray(at, float), np.asarray(aim, float)
+    heading = math.atan2(*(aim - at)[::-1])
+    return SonarScan(ranges=np.array([rng]), poses=np.array([[at[0], at[1], heading]]),
+                     aperture=NARROW, min_range=0.02, max_range=5.0,
+                     no_echo=np.array([no_echo]), time=0.0)
+
+
+SONAR = np.array([-0.1, -0.15])  # on the right face, looking straight at the post
+NOTHING = _one_cone((0.2, 0.0), (1.0, 0.0), 5.0, no_echo=True)
+
+
+def test_a_remembered_echo_vetoes_a_turn_into_the_ring_s_gap():
+    seen = _one_cone(SONAR, POST, float(np.hypot(*(POST - SONAR))))
+    assert footprint_distances(POST[None], POSE, BOX)[0] == pytest.approx(0.04)
+    for memory, vetoed in ((None, False), (0.5, True)):
+        g = SafetyGuard(BOX, GuardConfig(memory=memory))
+        assert g.check(POSE, 0.0, 0.0, speed_limits=LIMITS, scan=seen) is None
+        # The next scan no longer holds the post (it is in a gap of the ring).
+        out = g.check(POSE, 0.0, 1.5, speed_limits=LIMITS, scan=NOTHING)
+        assert (out is not None) == vetoed
+        if vetoed:
+            assert out != (0.0, 1.5)
+            assert np.min(footprint_distances(g.memory, POSE, BOX)) == pytest.approx(0.04,
+                                                                                    abs=1e-3)
+
+
+def test_a_cone_that_sees_past_a_remembered_echo_clears_it():
+    seen = _one_cone(SONAR, POST, float(np.hypot(*(POST - SONAR))))
+    beyond = _one_cone(SONAR, POST, 1.0)
+    dropout = _one_cone(SONAR, POST, 5.0, no_echo=True)
+    g = SafetyGuard(BOX)
+    g.check(POSE, 0.0, 0.0, speed_limits=LIMITS, scan=seen)
+    g.check(POSE, 0.0, 0.0, speed_limits=LIMITS, scan=dropout)  # says nothing
+    assert len(g.memory) > 0
+    g.check(POSE, 0.0, 0.0, speed_limits=LIMITS, scan=beyond)  # sees 1 m past it
+    assert np.all(footprint_distances(g.memory, POSE, BOX) > 0.5)  # only the 1 m echo, if kept
+    assert g.check(POSE, 0.0, 1.5, speed_limits=LIMITS, scan=NOTHING) is None
+
+
+def test_memory_keeps_only_echoes_near_the_chassis_and_resets():
+    seen = _one_cone(SONAR, POST, float(np.hypot(*(POST - SONAR))))
+    g = SafetyGuard(BOX)
+    g.check(POSE, 0.0, 0.0, speed_limits=LIMITS, scan=seen)
+    for _ in range(20):  # standing still re-reads the same echo: no pile-up
+        g.check(POSE, 0.0, 0.0, speed_limits=LIMITS, scan=seen)
+    assert len(g.memory) <= 2 * 5
+    g.check((2.0, 0.0, 0.0), 0.0, 0.0, speed_limits=LIMITS, scan=NOTHING)
+    assert len(g.memory) == 0
+    g.check(POSE, 0.0, 0.0, speed_limits=LIMITS, scan=seen)
+    g.reset()
+    assert len(g.memory) == 0
+    with pytest.raises(ValueError, match="memory"):
+        GuardConfig(memory=0.0)

@@ -61,7 +61,7 @@ class PotentialFieldPolicy:
         env's speed limits (``env.speed_limits``, the robot's top speed and
         turn rate) as ``max_v`` and ``max_omega``. The follower's own 0.5 m/s
         default is two thirds of the built-in robot's top speed, and drives
-        that run through a maze and back ran out of the ids' 500 steps.
+        that run through a maze and back ran out of their 500 steps.
     lookahead : float, default 2.0
         Metres of path ahead checked for new obstacles every step.
     tight_factor : float, default 0.75
@@ -203,8 +203,8 @@ class PotentialFieldPolicy:
     def guard_command(self, pose, v: float, omega: float) -> tuple[float, float] | None:
         """Return the sonar guard's replacement for ``(v, ω)``, or None when it stands.
 
-        The latest scan's echo arcs against the chassis footprint
-        (``World.robot_footprint``) swept along the command
+        The echo arcs (the latest scan's and those the guard remembers) against the
+        chassis footprint (``World.robot_footprint``) swept along the command
         (:meth:`planner.GoalNavigator.guard_command`), and the obstacles under
         the ring that the env's stereo mapped (``env.low_map()``); the rest of
         the map is the planner's to keep clear of.

@@ -480,7 +480,7 @@ def plan(
         near = _admissible_near(fld, goal, cfg.tolerance)
         if near is None:
             return done([start], PlanStatus.GOAL_BLOCKED)
-        # Plan to the admissible cell instead; what is left of the tolerance
+        # Plan to the admissible point instead; what is left of the tolerance
         # keeps the path's end within ``tolerance`` of the goal asked for.
         gap = math.hypot(near[0] - goal[0], near[1] - goal[1])
         goal = np.array(near)

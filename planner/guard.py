@@ -111,14 +111,13 @@ class GuardConfig:
     map_zone: float | None = None
 
     def __post_init__(self) -> None:
-        if self.memory is not None and not (
-                isinstance(self.memory, int | float) and not isinstance(self.memory, bool)
-                and math.isfinite(self.memory) and self.memory > 0):
-            raise ValueError(f"GuardConfig.memory must be None or > 0, got {self.memory!r}")
-        if self.map_zone is not None and not (
-                isinstance(self.map_zone, int | float) and not isinstance(self.map_zone, bool)
-                and math.isfinite(self.map_zone) and self.map_zone >= 0):
-            raise ValueError(f"GuardConfig.map_zone must be None or >= 0, got {self.map_zone!r}")
+        for name, strict in (("memory", True), ("map_zone", False)):
+            v = getattr(self, name)
+            if v is not None and not (
+                    isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                    and (v > 0 if strict else v >= 0)):
+                raise ValueError(f"GuardConfig.{name} must be None or {'>' if strict else '>='} 0, "
+                                 f"got {v!r}")
         if not (math.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"GuardConfig.margin must be >= 0, got {self.margin!r}")
         for name in ("horizon", "step"):

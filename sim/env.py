@@ -541,13 +541,12 @@ class OfficeNavEnv(gym.Env):
     @staticmethod
     def _route_length(grid: _Grid, start, goal) -> float:
         """Shortest route (m) from start to goal on the ground truth's free space; inf if none."""
-        cells = [grid.spec.world_to_cell(float(p[0]), float(p[1]), check=False)
-                 for p in (start, goal)]
-        (sr, sc), (gr, gc) = ((int(r), int(c)) for r, c in cells)
-        h, w = grid.spec.shape
-        if not (0 <= sr < h and 0 <= sc < w and 0 <= gr < h and 0 <= gc < w):
+        rows, cols = grid.spec.world_to_cell([start[0], goal[0]], [start[1], goal[1]],
+                                             check=False)
+        if not grid.spec.in_bounds(rows, cols).all():
             return math.inf
-        return float(navigation_function(grid.free, grid.spec, (gr, gc))[sr, sc])
+        nav = navigation_function(grid.free, grid.spec, (int(rows[1]), int(cols[1])))
+        return float(nav[rows[0], cols[0]])
 
     @property
     def max_steps(self) -> int:

@@ -341,11 +341,11 @@ class World:
             )
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        self._touched = False  # no step since the reset: collided() looks at the contacts now
         d.qpos[self._qadr : self._qadr + 3] = [pose[0], pose[1], self._floor_z]
         d.qpos[self._qadr + 3 : self._qadr + 7] = yaw_quat(pose[2])
         mujoco.mj_forward(m, d)
         hit = self._obstacle_contact()
+        self._touched = hit  # until the first step, collided() reports the contact at rest
         occ, spec = self.ground_truth(0.05)
         inside = bool(spec.contains(pose[0], pose[1])) and bool(
             occ[spec.world_to_cell(pose[0], pose[1])]
@@ -430,13 +430,12 @@ class World:
         During any physics step of the last :meth:`step`; before the first one
         after a reset, whether it touches one now.
         """
-        return self.last_contact is not None
+        return self._touched is not None
 
     @property
     def last_contact(self) -> str | None:
         """Name of the first static non-floor geom :meth:`collided` saw touched, or None."""
-        hit = self._touched if self._touched is not False else self._obstacle_contact()
-        return None if hit is None else self.model.geom(hit).name
+        return None if self._touched is None else self.model.geom(self._touched).name
 
     # ----------------------------------------------------------------- sensors
 

@@ -27,7 +27,14 @@ from .freespace import (
     nearest_reachable,
     reachable_component,
 )
-from .grid import astar, astar_length, crossing_distance, navigation_function, path_length
+from .grid import (
+    astar,
+    astar_length,
+    barrier_cost,
+    crossing_distance,
+    navigation_function,
+    path_length,
+)
 from .guard import (
     GuardConfig,
     SafetyGuard,
@@ -55,6 +62,7 @@ __all__ = [
     "SafetyGuard",
     "astar",
     "astar_length",
+    "barrier_cost",
     "clear_discs",
     "clearance",
     "clearance_grid",

@@ -49,7 +49,7 @@ from .descent import shortcut
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, components_touching
-from .grid import astar, navigation_function
+from .grid import astar, barrier_cost, crossing_distance, navigation_function
 from .guard import GuardConfig, SafetyGuard
 
 __all__ = [
@@ -172,6 +172,14 @@ class ExploreConfig(TargetRules):
         doorway with the arc of its jamb's echo, and only a closer look tells
         a doorway from a wall. Default None: every mapped obstacle is
         believed, as in Yamauchi's frontiers.
+    crossing_cost : float, default 20.0
+        With ``resolve_range``, when no frontier can be reached or
+        approached within that range, the way to the unreachable frontiers
+        is measured through the mapped obstacles at a price,
+        :func:`planner.barrier_cost` (as ``NavigatorConfig.crossing_cost``):
+        the robot drives to where the cheapest such way leaves the reachable
+        space, the barrier a doorway most likely hides behind, and looks
+        all round from there (≥ 0).
     """
 
     robot_radius: float
@@ -184,10 +192,11 @@ class ExploreConfig(TargetRules):
     _: KW_ONLY
     reach_distance: float = 0.3
     resolve_range: float | None = None
+    crossing_cost: float = 20.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("robot_radius", "reach_distance"):
+        for name in ("robot_radius", "reach_distance", "crossing_cost"):
             _check_length("ExploreConfig", name, getattr(self, name))
         for name in ("tight_radius", "min_frontier", "resolve_range"):
             if getattr(self, name) is not None:
@@ -340,6 +349,8 @@ class _Target:
     since: int = 0
     #: For an approach target, the frontier cells it was chosen to look at.
     cluster: np.ndarray | None = None
+    #: Turn a full circle on arrival (a look at the barrier across its width).
+    look_round: bool = False
 
 
 @dataclass
@@ -459,7 +470,10 @@ class FrontierExplorer:
             # past the sonar's range) would otherwise be picked again a cell
             # further on, and the robot would circle it for ever.
             self._retire(self._target)
-            self._target = None
+            look, self._target = self._target.look_round, None
+            if look and self._start_spin(pose):
+                return self._guarded(pose, 0.0, float(speed_limits[1]), speed_limits,
+                                     scan, grid, low_grid)
         if (self._follower is None or self._follower.reached
                 or self._since_plan >= self.config.replan_every
                 or self._vetoes >= self.config.stuck_steps):
@@ -551,6 +565,10 @@ class FrontierExplorer:
         # look again from close up (through a 25° cone a doorway seen from afar
         # looks shut; close up the sonar sees through it).
         choices += [(fld, self._approach_frontier) for fld in fields]
+        if cfg.resolve_range is not None:
+            # None within range either: go where the cheapest way through the
+            # map's barriers to one leaves the reachable space, and look there.
+            choices += [(fld, self._cross_to_frontier) for fld in fields]
         for fld, pick in choices:
             target = pick(fld, clusters, start)
             if target is None:
@@ -576,21 +594,16 @@ class FrontierExplorer:
                 self._resets += 1
                 self._replan(pose, grid, unknown)
                 return
-            if cfg.resolve_range is not None and all(
-                    math.hypot(start[0] - x, start[1] - y) > cfg.resolve_range
-                    for x, y in self._spun):
+            if cfg.resolve_range is not None and self._start_spin(pose):
                 # Before calling it finished, look all round from here once:
                 # the last stop is often at a doorway whose jambs' blur, from
                 # the few readings on the way in, still shuts it.
-                self._spun.append(start)
-                self._spin = _Turn(left=math.tau, heading=float(pose[2]))
-                self._follower, self.path = None, None
                 return
             self.done = True
             self._follower, self.path, self._target = None, None, None
             return
         self._boxed_in = 0
-        (tx, ty, cluster), path = found
+        (tx, ty, cluster, *look), path = found
         t = self._target
         if t is not None and math.hypot(tx - t.xy[0], ty - t.xy[1]) <= cfg.blacklist_radius:
             # The same place, picked again a cell or two off (the map moved):
@@ -599,7 +612,7 @@ class FrontierExplorer:
             t.xy, t.cluster = (tx, ty), cluster
         else:
             self._target = _Target((tx, ty), math.hypot(tx - start[0], ty - start[1]),
-                                   cluster=cluster)
+                                   cluster=cluster, look_round=bool(look and look[0]))
         self.path = path
         if self._follower is None:
             self._follower = PathFollower(path, self.follower_config)
@@ -621,6 +634,53 @@ class FrontierExplorer:
             yield PotentialField(plan_map, self.spec,
                                  dataclasses.replace(self._field_cfg, robot_radius=tight),
                                  passable=self._track)
+
+    def _start_spin(self, pose: np.ndarray) -> bool:
+        """Start a full turn in place, unless one was made within ``resolve_range`` of here."""
+        here, r = (float(pose[0]), float(pose[1])), self.config.resolve_range
+        if r is None or any(math.hypot(here[0] - x, here[1] - y) <= r for x, y in self._spun):
+            return False
+        self._spun.append(here)
+        self._spin = _Turn(left=math.tau, heading=float(pose[2]))
+        self._follower, self.path = None, None
+        return True
+
+    def _cross_to_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
+        """Return the reachable cell where the cheapest way to an unreachable frontier leaves.
+
+        The way is measured through the map's obstacles at their price
+        (:func:`planner.barrier_cost`, :func:`planner.crossing_distance`
+        from every cell of the frontiers no free cell leads to, clusters
+        already approached left out). Of the reachable cells on the cheapest
+        way (driven plus crossing distance within a diagonal step of the
+        least), the one nearest the frontier: the free side of the barrier
+        the way crosses. Returns ``(x, y, cluster, True)``: look all round
+        on arrival.
+        """
+        cfg, spec = self.config, self.spec
+        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
+        if not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
+            return None
+        dist = navigation_function(fld.free, spec, (r0, c0))
+        shut = [c for c in clusters if not self._ignored[c[:, 0], c[:, 1]].all()
+                and not np.isfinite(dist[c[:, 0], c[:, 1]]).any()]
+        if not shut:
+            return None
+        cells = np.concatenate(shut)
+        owner = np.repeat(np.arange(len(shut)), [len(c) for c in shut])
+        through, source = crossing_distance(barrier_cost(fld, cfg.crossing_cost), spec, cells,
+                                            return_sources=True)
+        rr, cc = np.nonzero(np.isfinite(dist))
+        xs, ys = spec.cell_to_world(rr, cc)
+        keep = allowed_targets(xs, ys, start, near=cfg.reach_distance,
+                               blacklist=self._blacklist, radius=cfg.blacklist_radius)
+        total = np.where(keep, dist[rr, cc] + through[rr, cc], np.inf)
+        if not np.isfinite(total).any():
+            return None
+        on_way = total <= total.min() + spec.resolution * math.sqrt(2.0)
+        i = int(np.argmin(np.where(on_way, through[rr, cc], np.inf)))
+        k = int(owner[source[rr[i], cc[i]]])
+        return float(xs[i]), float(ys[i]), shut[k], True
 
     def _start_free(self, fld: PotentialField, start) -> bool:
         r0, c0 = (int(v) for v in self.spec.world_to_cell(*start, check=False))

@@ -24,7 +24,8 @@ from ..fusion.sonar import cached_njit
 from ..fusion.types import GridSpec
 from .field import FieldConfig, PotentialField, check_point
 
-__all__ = ["astar", "astar_length", "crossing_distance", "grid_graph", "navigation_function"]
+__all__ = ["astar", "astar_length", "barrier_cost", "crossing_distance", "grid_graph",
+           "navigation_function"]
 
 _SQRT2 = math.sqrt(2.0)
 _MOVES = (
@@ -75,7 +76,21 @@ def grid_graph(free: np.ndarray, resolution: float = 1.0, cost=None) -> csr_matr
     return coo_matrix((d, (r, c)), shape=(h * w, h * w)).tocsr()
 
 
-def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell: tuple[int, int]) -> np.ndarray:
+def barrier_cost(fld: PotentialField, crossing_cost: float) -> np.ndarray:
+    """Cost factors for :func:`crossing_distance`: 1 on the field's free cells, more on the rest.
+
+    A cell that is not free costs ``1 + crossing_cost·ℓ⁺`` per metre, ℓ⁺ the
+    positive log-odds of its map value: the inflation's margin and the
+    unknown (ℓ ≤ 0) cost what free space does, a blurred doorway (ℓ about
+    1) some twenty times that, a wall at the map's clamp more again.
+    """
+    p = np.clip(np.asarray(fld.map, dtype=np.float64), 1e-6, 1.0 - 1e-6)
+    evidence = np.maximum(np.log(p / (1.0 - p)), 0.0)
+    return 1.0 + np.where(fld.free, 0.0, float(crossing_cost) * evidence)
+
+
+def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell, *,
+                      return_sources: bool = False):
     """Geodesic distance (m) to ``goal_cell`` where each cell's ``cost`` multiplies its steps.
 
     Every cell is passable: a move between 8-neighbours u and v costs its
@@ -93,12 +108,16 @@ def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell: tuple[int, in
         Cost factor of each cell, finite and ≥ 1.
     spec : fusion.GridSpec
         Its grid; ``spec.shape`` must equal ``cost.shape``.
-    goal_cell : (row, col)
-        The source, inside the grid.
+    goal_cell : (row, col) or (n, 2) array of (row, col)
+        The source, or several (the distance to the nearest of them), inside
+        the grid.
+    return_sources : bool, default False
+        Also return, for every cell, the index (into ``goal_cell``'s rows) of
+        the source its distance is measured to (-1 where none).
 
     Returns
     -------
-    (H, W) float64
+    (H, W) float64, and with ``return_sources`` an (H, W) int array
     """
     cost = np.asarray(cost, dtype=np.float64)
     if cost.shape != tuple(spec.shape):
@@ -106,11 +125,38 @@ def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell: tuple[int, in
     if not (np.all(np.isfinite(cost)) and np.all(cost >= 1.0)):
         raise ValueError("cost must be finite and >= 1 everywhere")
     h, w = cost.shape
-    gr, gc = (int(v) for v in goal_cell)
-    if not (0 <= gr < h and 0 <= gc < w):
+    cells = np.asarray(goal_cell)
+    one = cells.shape == (2,)
+    if not (one or (cells.ndim == 2 and cells.shape[1] == 2 and cells.shape[0] > 0)):
+        raise ValueError(f"goal_cell must be (row, col) or an (n, 2) array of cells, "
+                         f"got {goal_cell!r}")
+    cells = cells.reshape(-1, 2)
+    gr, gc = cells[:, 0].astype(np.int64), cells[:, 1].astype(np.int64)
+    if not np.all((0 <= gr) & (gr < h) & (0 <= gc) & (gc < w)):
         raise ValueError(f"goal_cell {goal_cell} is outside the {h}x{w} grid")
     graph = grid_graph(np.ones((h, w), bool), spec.resolution, cost=cost)
-    return dijkstra(graph, indices=gr * w + gc).reshape(h, w)
+    ids = gr * w + gc
+    if one:
+        dist = dijkstra(graph, indices=int(ids[0]))
+        src = np.zeros(h * w, np.int64)
+    else:
+        dist, _, nodes = dijkstra(graph, indices=ids, min_only=True, return_predecessors=True)
+        # min_only names each cell's source by its node id; map it back to a row.
+        src = _source_rows(nodes, ids)
+    dist = dist.reshape(h, w)
+    if not return_sources:
+        return dist
+    src = np.where(np.isfinite(dist.reshape(-1)), src, -1)
+    return dist, src.reshape(h, w)
+
+
+def _source_rows(nodes: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Row of ``ids`` holding each node id in ``nodes``, -1 for none (scipy's -9999)."""
+    order = np.argsort(ids, kind="stable")
+    pos = np.searchsorted(ids[order], nodes)
+    pos = np.clip(pos, 0, len(ids) - 1)
+    hit = ids[order][pos] == nodes
+    return np.where(hit, order[pos], -1)
 
 
 @cached_njit

@@ -56,7 +56,7 @@ from .explore import (
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, clearance_grid
-from .grid import astar, crossing_distance, navigation_function
+from .grid import astar, barrier_cost, crossing_distance, navigation_function
 from .guard import GuardConfig, SafetyGuard
 
 __all__ = ["FALLBACKS", "GoalNavigator", "NavigatorConfig"]
@@ -431,9 +431,7 @@ class GoalNavigator:
         if cached is not None and cached[0] is fld:
             return cached[1]
         spec = self.spec
-        p = np.clip(np.asarray(fld.map, dtype=np.float64), 1e-6, 1.0 - 1e-6)
-        evidence = np.maximum(np.log(p / (1.0 - p)), 0.0)
-        cost = 1.0 + np.where(fld.free, 0.0, self.config.crossing_cost * evidence)
+        cost = barrier_cost(fld, self.config.crossing_cost)
         g = tuple(int(v) for v in spec.world_to_cell(*self._goal, check=False))
         if not spec.in_bounds(*g):
             g = (int(np.clip(g[0], 0, spec.shape[0] - 1)), int(np.clip(g[1], 0, spec.shape[1] - 1)))

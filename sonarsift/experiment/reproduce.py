@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from .rules import score_fusion_rules
-from .survey import PLAN_MAPS, get_preset, judge_radius, plan_radius
+from .survey import PLAN_MAPS, get_preset, judge_radius, plan_radii, plan_radius
 
 __all__ = ["reproduce"]
 
@@ -235,7 +235,7 @@ def reproduce(
         _, fname, _ = figures.FIGURES[name]
         p = paths[name]
         U, U_att = _potential(map_for_planning(name, maps), spec, goal, seed,
-                              plan_radius(world, pre))
+                              p.get("plan_radius_m", plan_radius(world, pre)))
         figures.plot_map_figure(os.path.join(out, fname), name, layers[name], spec,
                                 truth=truth, plan_path=p["path"], trajectory=p["trajectory"],
                                 start=start_pose, goal=goal, potential=U, potential_att=U_att,
@@ -270,6 +270,7 @@ def reproduce(
             "scene": scene, "scene_name": getattr(world, "scene_name", scene), "seed": int(seed),
             "preset": pre.name, "resolution": spec.resolution, "start": list(start_pose),
             "goal": list(goal), "plan_robot_radius": plan_radius(world, pre),
+            "plan_robot_radii": list(plan_radii(world, pre)),
             "no_echo": pre.no_echo, "sonar_model": pre.sonar_inverse,
             "sift_model": pre.sift_inverse,
             "fusion": mapper.fusion.to_dict(),

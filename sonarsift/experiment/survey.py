@@ -43,6 +43,7 @@ __all__ = [
     "map_for_planning",
     "plan_and_drive",
     "plan_config",
+    "plan_radii",
     "plan_radius",
     "run_survey",
     "steering_map",
@@ -60,13 +61,31 @@ def plan_radius(world, preset: Preset) -> float:
     aligns the chassis with the path, so the half-width is what has to fit
     through a gap; half a cell allows for the map's quantisation. Sonar cones
     widen every wall by about a cell on each side, which a larger inflation
-    (the circumscribed radius) would turn into closed doors; the MuJoCo drive
-    and the ground-truth judging (:func:`judge_radius`) catch any path that
-    the smaller inflation lets too close.
+    (the circumscribed radius) can turn into closed doors, so this is the
+    fallback of :func:`plan_radii`; the MuJoCo drive and the ground-truth
+    judging (:func:`judge_radius`) catch any path that it lets too close.
     """
     if preset.plan_robot_radius is not None:
         return float(preset.plan_robot_radius)
     return float(world.robot_geometry.half_width) + 0.5 * float(preset.resolution)
+
+
+def plan_radii(world, preset: Preset) -> tuple[float, ...]:
+    """Inflations the open-loop planner tries on the estimated maps, first to last, metres.
+
+    ``(preset.plan_robot_radius,)`` when set. Else first the circumscribed
+    radius plus half a map cell: a path driven blind, with no guard, has to
+    leave room for the chassis to turn in place anywhere on it (the follower
+    turns to face each leg, and a corner of the chassis swings through the
+    circumscribed disc, into a table leg beside a path kept only half a width
+    clear). Where that closes the way (a doorway narrowed by the sonar's
+    blur), :func:`plan_radius`.
+    """
+    if preset.plan_robot_radius is not None:
+        return (float(preset.plan_robot_radius),)
+    tight = plan_radius(world, preset)
+    full = float(world.robot_geometry.circumscribed_radius) + 0.5 * float(preset.resolution)
+    return (full, tight) if full > tight else (tight,)
 
 
 def judge_radius(world) -> float:
@@ -743,8 +762,6 @@ def map_for_planning(name: str, maps: dict[str, np.ndarray]) -> np.ndarray:
     return fusion.planning_map(name, maps)
 
 
-
-
 def plan_config(seed: int, robot_radius: float):
     """Return the planner settings used everywhere: escapes on, seeded, inflation given."""
     from .. import planner
@@ -778,10 +795,11 @@ def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
                preset: Preset) -> DriveResult:
     """Drive ``path`` from ``start`` with the PathFollower; record any collision.
 
-    :func:`plan_radius` leaves half a map cell beyond the half-width, and
-    plain pure pursuit cuts a corner by several centimetres more. With
-    ``FollowerConfig.corner_tolerance`` t the robot stays within about 2t
-    of the path (the next arc starts from where the last one left it;
+    :func:`plan_radius` (the last of :func:`plan_radii`) leaves half a map
+    cell beyond the half-width, and plain pure pursuit cuts a corner by
+    several centimetres more. With ``FollowerConfig.corner_tolerance`` t the
+    robot stays within about 2t of the path (the next arc starts from where
+    the last one left it;
     tests/planner/test_follower.py), so t is a quarter cell.
     """
     from .. import planner
@@ -818,7 +836,9 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
         (MuJoCo), ``length_m``, ``length_ratio``, ``min_clearance_m``,
         ``planning_time_s``, ``escapes``, ``unknown_share`` (with
         ``observed``: the share of the path, sampled every half cell, over
-        cells no sensor observed), and the arrays ``path``, ``trajectory``
+        cells no sensor observed), ``plan_radius_m`` (the inflation of the
+        :func:`plan_radii` that gave the plan, the last one tried when none
+        reached), and the arrays ``path``, ``trajectory``
         (dropped before JSON). The planner takes unknown cells (``FieldConfig.
         unknown_band`` of ½) as obstacles here: the path is driven without
         replanning, so it keeps to observed free space; the closed-loop drive
@@ -827,11 +847,15 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
     """
     from .. import planner
 
-    cfg = open_loop_plan_config(seed, plan_radius(world, preset))
+    radii = plan_radii(world, preset)
     out = {}
     for name in names:
         grid = map_for_planning(name, maps)
-        res = planner.plan(grid, spec, (start[0], start[1]), (goal[0], goal[1]), cfg)
+        for radius in radii:
+            cfg = open_loop_plan_config(seed, radius)
+            res = planner.plan(grid, spec, (start[0], start[1]), (goal[0], goal[1]), cfg)
+            if res.reached:
+                break
         path = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
         status = getattr(res.status, "value", str(res.status))
         if len(path) >= 2:
@@ -856,6 +880,7 @@ def plan_and_drive(world, maps: dict, names, spec, truth, start, goal, preset: P
             "path_collides_truth": bool(pm.get("collides", False)),
             "planning_time_s": float(res.time_s),
             "escapes": int(getattr(res, "escapes", 0)),
+            "plan_radius_m": float(radius),
             "unknown_share": unknown_share(path, spec, observed),
             "path": path,
             "trajectory": drive.trajectory,

@@ -406,3 +406,63 @@ def test_a_door_the_robot_drove_through_stays_open_to_it_whatever_the_blur():
     fresh = FrontierExplorer(spec, cfg, BOX)
     fresh.command((2.0, 2.0, math.pi), grid, unknown, speed_limits=LIMITS)
     assert fresh.target is None or fresh.target[0] < 4.0  # the premise: the map alone shuts it
+
+
+def _blurred_door_world():
+    """Two rooms; the door (y 3.2-4.2 m) blurred shut, the frontier 1.9 m past the wall.
+
+    The wall at x = 4 m is mapped at P = 0.95, the door's cells at 0.7 (a
+    blurred doorway's weaker evidence); the second room is known free up to
+    x = 6 m and unknown beyond.
+    """
+    spec = GridSpec((0.0, 0.0), RES, (50, 80))
+    grid = np.full(spec.shape, 0.05, np.float32)
+    grid[[0, -1], :] = grid[:, [0, -1]] = 0.95
+    grid[:, 40] = 0.95
+    grid[32:42, 40] = 0.7
+    unknown = np.zeros(spec.shape, bool)
+    unknown[1:-1, 60:-1] = True
+    grid[unknown] = 0.5
+    return spec, grid, unknown
+
+
+def test_a_frontier_past_a_blurred_door_is_looked_at_from_the_door():
+    # No frontier is reachable, and none lies within resolve_range of a
+    # reachable cell. The way to it is priced through the map: through the
+    # wall right in front of the robot (P 0.95) it costs more than the detour
+    # to the blurred door (P 0.7), so the robot drives to the door's free
+    # side, not to the nearest point of the wall, and turns a full circle there.
+    spec, grid, unknown = _blurred_door_world()
+    cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2, resolve_range=0.7)
+    ex = FrontierExplorer(spec, cfg, BOX)
+    pose = np.array((2.0, 1.0, 0.0))
+    ex.command(pose, grid, unknown, speed_limits=LIMITS)
+    assert ex.target is not None
+    assert not ex.done
+    tx, ty = ex.target
+    # Beside the door (within a robot radius of its span), not in front of the robot.
+    assert 3.2 - cfg.robot_radius <= ty <= 4.2 + cfg.robot_radius, ex.target
+    assert 4.0 - cfg.robot_radius - 0.3 <= tx < 4.0, ex.target
+    turns, turning = 0, False
+    for _ in range(400):
+        v, w = ex.command(pose, grid, unknown, speed_limits=LIMITS)
+        if v == 0.0 and w == LIMITS[1] and ex.target is None:
+            turning = True
+            turns += 1
+            assert math.dist(pose[:2], (tx, ty)) <= cfg.reach_distance + 0.2
+        elif turning:
+            break
+        for _ in unicycle(pose, v, w, DT):
+            pass
+    assert turns >= math.ceil(2 * math.pi / (LIMITS[1] * DT)) - 1, turns
+    # The premise: without the priced way, nothing is within resolve_range
+    # of the frontier, and exploration ends where the robot stands.
+    blind = FrontierExplorer(spec, cfg, BOX)
+    blind._cross_to_frontier = lambda *a: None
+    pose = np.array((2.0, 1.0, 0.0))
+    for _ in range(100):
+        v, w = blind.command(pose, grid, unknown, speed_limits=LIMITS)
+        for _ in unicycle(pose, v, w, DT):
+            pass
+    assert blind.done
+    assert math.dist(pose[:2], (2.0, 1.0)) < 0.1

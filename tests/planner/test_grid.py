@@ -219,6 +219,28 @@ def test_crossing_distance_crosses_where_the_barrier_is_cheapest():
     assert d[5, 10] < 0.1 * 100.0
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(3, 12), st.integers(3, 12), st.integers(1, 6), st.integers(0, 2**32 - 1))
+def test_crossing_distance_from_several_cells_is_the_least_of_each_and_names_it(h, w, n, seed):
+    rng = np.random.default_rng(seed)
+    spec = GridSpec((0.0, 0.0), 0.1, (h, w))
+    cost = 1.0 + rng.uniform(0.0, 5.0, (h, w)) * (rng.random((h, w)) < 0.4)
+    cells = np.column_stack([rng.integers(h, size=n), rng.integers(w, size=n)])
+    each = np.stack([crossing_distance(cost, spec, tuple(c)) for c in cells])
+    d, src = crossing_distance(cost, spec, cells, return_sources=True)
+    np.testing.assert_allclose(d, each.min(axis=0), atol=1e-9)
+    assert src.min() >= 0
+    assert src.max() < n
+    # Each cell's named source is one its distance is measured to.
+    np.testing.assert_allclose(np.take_along_axis(each, src[None], 0)[0], d, atol=1e-9)
+
+
+@pytest.mark.parametrize("cells", [np.zeros((0, 2), int), np.array([[0, 9]]), np.array([1, 2, 3])])
+def test_crossing_distance_refuses_bad_sources(cells):
+    with pytest.raises(ValueError, match="goal_cell"):
+        crossing_distance(np.ones((4, 4)), GridSpec((0.0, 0.0), 0.1, (4, 4)), cells)
+
+
 @pytest.mark.parametrize(("cost", "match"), [(np.zeros((4, 4)), ">= 1"),
                                              (np.full((4, 4), np.nan), "finite"),
                                              (np.ones((3, 4)), "shape")])

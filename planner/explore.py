@@ -26,7 +26,10 @@ plain frontiers miss it. With ``ExploreConfig.resolve_range`` the explorer
 also visits the known-free side of each barrier next to an unknown region
 the robot fits in (:func:`unresolved_barriers`) until it has been within
 that range of it, and approaches an unreachable frontier only from within
-that range.
+that range. When nothing is within range either, it drives to where the
+cheapest way to an unreachable frontier, priced through the map's obstacles
+(:func:`planner.barrier_cost`), leaves the reachable space, and looks all
+round there.
 
 Only the map, the robot's pose and its latest scan steer the robot: nothing
 here can see a ground truth. Pure numpy and scipy, so it also runs on a real

@@ -32,6 +32,7 @@ __all__ = [
     "Preset",
     "SurveyResult",
     "choose_goal",
+    "drive_budget",
     "drive_closed_loop",
     "drive_path",
     "explore_budget",
@@ -128,7 +129,8 @@ class Preset:
         Time budget of an exploring survey per square metre of the map's
         extent (see :func:`explore_budget`).
     max_drive_s : float
-        Simulated-time budget of driving each planned path, seconds.
+        Simulated-time budget of driving each planned path, seconds; an
+        open-loop drive of a long path gets more (:func:`drive_budget`).
     noise : bool
         Turn the world's seeded sonar noise model on.
     plan_robot_radius : float, optional
@@ -791,6 +793,19 @@ class DriveResult:
     time_s: float
 
 
+def drive_budget(length: float, speed: float, preset: Preset) -> float:
+    """Return the simulated seconds an open-loop drive of a ``length``-metre path gets.
+
+    The larger of ``preset.max_drive_s`` and :data:`sim.ROUTE_TIME_FACTOR`
+    times the time the path takes at ``speed`` (the follower's top speed):
+    the env's rule for its episodes, counted on the path itself, so a long
+    maze path is not cut off by a clock set for a room.
+    """
+    from .. import sim
+
+    return max(float(preset.max_drive_s), sim.ROUTE_TIME_FACTOR * float(length) / float(speed))
+
+
 def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
                preset: Preset) -> DriveResult:
     """Drive ``path`` from ``start`` with the PathFollower; record any collision.
@@ -801,6 +816,9 @@ def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
     robot stays within about 2t of the path (the next arc starts from where
     the last one left it;
     tests/planner/test_follower.py), so t is a quarter cell.
+
+    The drive gets :func:`drive_budget` seconds: the path is known before it
+    is driven, so its own length sets the clock.
     """
     from .. import planner
 
@@ -809,10 +827,11 @@ def drive_path(world, path: np.ndarray, start: tuple[float, float, float],
     traj = [tuple(float(v) for v in world.pose())]
     if len(path) < 2:
         return DriveResult(False, False, np.asarray(traj), 0.0)
-    follower = planner.PathFollower(
-        path, planner.FollowerConfig(corner_tolerance=0.25 * float(preset.resolution)))
+    fcfg = planner.FollowerConfig(corner_tolerance=0.25 * float(preset.resolution))
+    follower = planner.PathFollower(path, fcfg)
     collision = False
-    n_steps = math.ceil(preset.max_drive_s / preset.control_dt)
+    budget = drive_budget(planner.path_length(path), fcfg.max_v, preset)
+    n_steps = math.ceil(budget / preset.control_dt)
     for _ in range(n_steps):
         if follower.reached:
             break

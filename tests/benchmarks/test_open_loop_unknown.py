@@ -88,3 +88,13 @@ def test_open_loop_plans_keep_room_to_turn_in_place_unless_that_closes_the_way(m
     assert out["plan_radius_m"] == tight
     fixed = dataclasses.replace(pre, plan_robot_radius=0.25)
     assert survey.plan_radii(world, fixed) == (0.25,)
+
+
+def test_a_long_path_gets_a_drive_budget_from_its_own_length():
+    from sonarsift import sim
+    from sonarsift.experiment import survey
+
+    pre = survey.get_preset("fast")
+    # 3 x the time at top speed, never less than the preset's budget.
+    assert survey.drive_budget(40.0, 0.5, pre) == sim.ROUTE_TIME_FACTOR * 80.0
+    assert survey.drive_budget(2.0, 0.5, pre) == pre.max_drive_s

@@ -28,8 +28,8 @@ the robot fits in (:func:`unresolved_barriers`) until it has been within
 that range of it, and approaches an unreachable frontier only from within
 that range. When nothing is within range either, it drives to where the
 cheapest way to an unreachable frontier, priced through the map's obstacles
-(:func:`planner.barrier_cost`), leaves the reachable space, and looks all
-round there.
+(:func:`planner.barrier_cost`), leaves the reachable space, and looks from
+there.
 
 Only the map, the robot's pose and its latest scan steer the robot: nothing
 here can see a ground truth. Pure numpy and scipy, so it also runs on a real
@@ -181,8 +181,8 @@ class ExploreConfig(TargetRules):
         is measured through the mapped obstacles at a price,
         :func:`planner.barrier_cost` (as ``NavigatorConfig.crossing_cost``):
         the robot drives to where the cheapest such way leaves the reachable
-        space, the barrier a doorway most likely hides behind, and looks
-        all round from there (≥ 0).
+        space, the barrier a doorway most likely hides behind, and looks at
+        it from there (≥ 0).
     """
 
     robot_radius: float
@@ -352,8 +352,6 @@ class _Target:
     since: int = 0
     #: For an approach target, the frontier cells it was chosen to look at.
     cluster: np.ndarray | None = None
-    #: Turn a full circle on arrival (a look at the barrier across its width).
-    look_round: bool = False
 
 
 @dataclass
@@ -473,10 +471,7 @@ class FrontierExplorer:
             # past the sonar's range) would otherwise be picked again a cell
             # further on, and the robot would circle it for ever.
             self._retire(self._target)
-            look, self._target = self._target.look_round, None
-            if look and self._start_spin(pose):
-                return self._guarded(pose, 0.0, float(speed_limits[1]), speed_limits,
-                                     scan, grid, low_grid)
+            self._target = None
         if (self._follower is None or self._follower.reached
                 or self._since_plan >= self.config.replan_every
                 or self._vetoes >= self.config.stuck_steps):
@@ -606,7 +601,7 @@ class FrontierExplorer:
             self._follower, self.path, self._target = None, None, None
             return
         self._boxed_in = 0
-        (tx, ty, cluster, *look), path = found
+        (tx, ty, cluster), path = found
         t = self._target
         if t is not None and math.hypot(tx - t.xy[0], ty - t.xy[1]) <= cfg.blacklist_radius:
             # The same place, picked again a cell or two off (the map moved):
@@ -615,7 +610,7 @@ class FrontierExplorer:
             t.xy, t.cluster = (tx, ty), cluster
         else:
             self._target = _Target((tx, ty), math.hypot(tx - start[0], ty - start[1]),
-                                   cluster=cluster, look_round=bool(look and look[0]))
+                                   cluster=cluster)
         self.path = path
         if self._follower is None:
             self._follower = PathFollower(path, self.follower_config)
@@ -657,8 +652,7 @@ class FrontierExplorer:
         already approached left out). Of the reachable cells on the cheapest
         way (driven plus crossing distance within a diagonal step of the
         least), the one nearest the frontier: the free side of the barrier
-        the way crosses. Returns ``(x, y, cluster, True)``: look all round
-        on arrival.
+        the way crosses, which the robot arrives facing.
         """
         cfg, spec = self.config, self.spec
         r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
@@ -683,7 +677,7 @@ class FrontierExplorer:
         on_way = total <= total.min() + spec.resolution * math.sqrt(2.0)
         i = int(np.argmin(np.where(on_way, through[rr, cc], np.inf)))
         k = int(owner[source[rr[i], cc[i]]])
-        return float(xs[i]), float(ys[i]), shut[k], True
+        return float(xs[i]), float(ys[i]), shut[k]
 
     def _start_free(self, fld: PotentialField, start) -> bool:
         r0, c0 = (int(v) for v in self.spec.world_to_cell(*start, check=False))

@@ -431,7 +431,7 @@ def test_a_frontier_past_a_blurred_door_is_looked_at_from_the_door():
     # reachable cell. The way to it is priced through the map: through the
     # wall right in front of the robot (P 0.95) it costs more than the detour
     # to the blurred door (P 0.7), so the robot drives to the door's free
-    # side, not to the nearest point of the wall, and turns a full circle there.
+    # side, not to the nearest point of the wall, and arrives facing it.
     spec, grid, unknown = _blurred_door_world()
     cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2, resolve_range=0.7)
     ex = FrontierExplorer(spec, cfg, BOX)
@@ -443,18 +443,15 @@ def test_a_frontier_past_a_blurred_door_is_looked_at_from_the_door():
     # Beside the door (within a robot radius of its span), not in front of the robot.
     assert 3.2 - cfg.robot_radius <= ty <= 4.2 + cfg.robot_radius, ex.target
     assert 4.0 - cfg.robot_radius - 0.3 <= tx < 4.0, ex.target
-    turns, turning = 0, False
     for _ in range(400):
-        v, w = ex.command(pose, grid, unknown, speed_limits=LIMITS)
-        if v == 0.0 and w == LIMITS[1] and ex.target is None:
-            turning = True
-            turns += 1
-            assert math.dist(pose[:2], (tx, ty)) <= cfg.reach_distance + 0.2
-        elif turning:
+        if ex.target is None or math.dist(ex.target, (tx, ty)) > cfg.blacklist_radius:
             break
+        v, w = ex.command(pose, grid, unknown, speed_limits=LIMITS)
         for _ in unicycle(pose, v, w, DT):
             pass
-    assert turns >= math.ceil(2 * math.pi / (LIMITS[1] * DT)) - 1, turns
+    assert math.dist(pose[:2], (tx, ty)) <= cfg.reach_distance + 0.2, pose
+    door = math.atan2(3.7 - pose[1], 4.0 - pose[0])
+    assert abs(math.remainder(pose[2] - door, math.tau)) < math.radians(60), pose
     # The premise: without the priced way, nothing is within resolve_range
     # of the frontier, and exploration ends where the robot stands.
     blind = FrontierExplorer(spec, cfg, BOX)

@@ -235,7 +235,7 @@ def reproduce(
         _, fname, _ = figures.FIGURES[name]
         p = paths[name]
         U, U_att = _potential(map_for_planning(name, maps), spec, goal, seed,
-                              p.get("plan_radius_m", plan_radius(world, pre)))
+                              p["plan_radius_m"])
         figures.plot_map_figure(os.path.join(out, fname), name, layers[name], spec,
                                 truth=truth, plan_path=p["path"], trajectory=p["trajectory"],
                                 start=start_pose, goal=goal, potential=U, potential_att=U_att,

@@ -16,7 +16,7 @@ from .explore import (
     unresolved_barriers,
 )
 from .field import FieldConfig, PotentialField
-from .follower import FollowerConfig, PathFollower
+from .follower import FollowerConfig, PathFollower, Retrace
 from .freespace import (
     clear_discs,
     clearance_grid,
@@ -32,6 +32,7 @@ from .grid import (
     astar_length,
     barrier_cost,
     crossing_distance,
+    crossing_path,
     navigation_function,
     path_length,
 )
@@ -59,6 +60,7 @@ __all__ = [
     "PlanStatus",
     "PlannerConfig",
     "PotentialField",
+    "Retrace",
     "SafetyGuard",
     "astar",
     "astar_length",
@@ -69,6 +71,7 @@ __all__ = [
     "components_touching",
     "coverage_waypoints",
     "crossing_distance",
+    "crossing_path",
     "densify",
     "draw_goal",
     "draw_start",

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from dataclasses import KW_ONLY, dataclass, field
 from functools import partial
 
@@ -50,9 +51,9 @@ from scipy.spatial import cKDTree
 from ..fusion.types import GridSpec, SonarScan
 from .descent import shortcut
 from .field import FieldConfig, PotentialField
-from .follower import FollowerConfig, PathFollower
-from .freespace import clear_discs, components_touching
-from .grid import astar, barrier_cost, crossing_distance, navigation_function
+from .follower import FollowerConfig, PathFollower, Retrace
+from .freespace import clear_discs, clearance_grid, components_touching
+from .grid import astar, barrier_cost, crossing_distance, crossing_path, navigation_function
 from .guard import GuardConfig, SafetyGuard
 
 __all__ = [
@@ -68,6 +69,8 @@ __all__ = [
 ]
 
 _EIGHT = np.ones((3, 3), bool)
+#: Kept poses searched for a loop to erase (:meth:`FrontierExplorer._keep_pose`).
+LOOP_POSES = 64
 
 
 def _check_count(owner: str, name: str, value, low: int) -> int:
@@ -183,6 +186,30 @@ class ExploreConfig(TargetRules):
         the robot drives to where the cheapest such way leaves the reachable
         space, the barrier a doorway most likely hides behind, and looks at
         it from there (≥ 0).
+    probe : bool, default True
+        With ``resolve_range``, once the robot has looked at that barrier
+        from there and the frontier is still shut off, it drives through
+        the barrier along the priced way, at the guard's creep speed, the
+        guard (which reads the echoes, not the map) the only check, until
+        the footprint's reach past it: from close up the cones that cross a
+        doorway see nothing in it, so each reading frees nothing, and the
+        blur of its jambs stays on the map. Inside the doorway the side
+        cones see the jambs themselves and clear it. A real wall stops the
+        robot before it touches; ``patience`` then ends the drive. Once per
+        ``resolve_range`` of barrier.
+    backtrack : float or None, default 3.0
+        When a target is given up (``patience``) while the robot is boxed
+        in (in those steps it stayed within ``progress`` of where it stands
+        and the guard vetoed at least ``stuck_steps`` commands), the robot
+        backs out over its own recent track in reverse gear, its headings
+        restored (:class:`planner.Retrace`), up to this many metres (> 0),
+        stopping at the first pose at least the footprint's reach back
+        where the map leaves room at ``robot_radius`` to turn in place; then
+        it plans again. A path planned at ``tight_radius`` can lead into a
+        dead end as wide as the robot's circumscribed circle, where the
+        guard vetoes every turn and a new plan from there begins with one.
+        The length only bounds the memory; the stop rule ends the retrace.
+        None: never.
     """
 
     robot_radius: float
@@ -196,14 +223,18 @@ class ExploreConfig(TargetRules):
     reach_distance: float = 0.3
     resolve_range: float | None = None
     crossing_cost: float = 20.0
+    probe: bool = True
+    backtrack: float | None = 3.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         for name in ("robot_radius", "reach_distance", "crossing_cost"):
             _check_length("ExploreConfig", name, getattr(self, name))
-        for name in ("tight_radius", "min_frontier", "resolve_range"):
+        for name in ("tight_radius", "min_frontier", "resolve_range", "backtrack"):
             if getattr(self, name) is not None:
                 _check_length("ExploreConfig", name, getattr(self, name))
+        if self.backtrack is not None and self.backtrack <= 0:
+            raise ValueError(f"ExploreConfig.backtrack must be None or > 0, got {self.backtrack!r}")
         if not (0.0 < self.free_threshold <= 0.5 < self.obstacle_threshold):
             raise ValueError("ExploreConfig needs 0 < free_threshold <= 0.5 < obstacle_threshold")
 
@@ -352,6 +383,9 @@ class _Target:
     since: int = 0
     #: For an approach target, the frontier cells it was chosen to look at.
     cluster: np.ndarray | None = None
+    #: Whether it is where the priced way to a shut-off frontier leaves the
+    #: reachable space (:meth:`FrontierExplorer._cross_to_frontier`).
+    crossing: bool = False
 
 
 @dataclass
@@ -381,9 +415,10 @@ class FrontierExplorer:
     done: bool = field(default=False, init=False)
     #: The path being followed ((N, 2) world metres) or None.
     path: np.ndarray | None = field(default=None, init=False)
-    #: Counters: plans made, targets blacklisted, guard vetoes.
-    stats: dict = field(default_factory=lambda: {"plans": 0, "blacklisted": 0, "guard": 0},
-                        init=False)
+    #: Counters: plans made, targets blacklisted, guard vetoes, retraces out of a
+    #: dead end, drives through a barrier.
+    stats: dict = field(default_factory=lambda: {"plans": 0, "blacklisted": 0, "guard": 0,
+                                                 "retraces": 0, "probes": 0}, init=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.spec, GridSpec):
@@ -405,6 +440,22 @@ class FrontierExplorer:
         # fits there again, whatever blur the map has put beside the track.
         self._track = np.zeros(self.spec.shape, bool)
         self._last_xy: tuple[float, float] | None = None
+        # The footprint's reach, the poses driven through (a pose is kept
+        # once it is half a cell, or a turn moving the chassis' far corner
+        # as much, from the last kept one), the last ``patience`` steps'
+        # positions and vetoes, and the retrace under way.
+        x0, x1, y0, y1 = (float(v) for v in self.footprint)
+        self._lever = math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
+        self._poses: list[tuple[float, float, float]] = []
+        self._recent: deque = deque(maxlen=self.config.patience)
+        self._retrace: Retrace | None = None
+        self._retrace_idle = 0
+        # The drive through a barrier under way (its follower, the nearest it
+        # has come to the far end, steps since it came nearer), and where
+        # barriers were driven into.
+        self._probe: PathFollower | None = None
+        self._probe_best, self._probe_since = math.inf, 0
+        self._probed: list[tuple[float, float]] = []
         self._since_plan = 0
         self._vetoes = 0
         self._resets = 0
@@ -447,6 +498,16 @@ class FrontierExplorer:
         self._trace(pose)
         if self.config.resolve_range is not None:
             self._look(pose)
+        if self._retrace is not None:
+            cmd = self._retracing(pose, speed_limits, scan, grid, low_grid)
+            if cmd is not None:
+                return cmd
+        else:
+            self._keep_pose(pose)
+        if self._probe is not None:
+            cmd = self._probing(pose, speed_limits, scan, grid, low_grid)
+            if cmd is not None:
+                return cmd
         if self._spin is not None:
             turn = self._spin
             turn.left -= abs(math.remainder(float(pose[2]) - turn.heading, math.tau))
@@ -464,14 +525,21 @@ class FrontierExplorer:
             else:
                 t.since += 1
             if t.since >= self.config.patience:
+                boxed = self._boxed_in_place(pose)
                 self._give_up()
+                if boxed and self._start_retrace(pose, grid, speed_limits):
+                    return self._retracing(pose, speed_limits, scan, grid, low_grid) or (0.0, 0.0)
         if (self._follower is not None and self._follower.reached
                 and self._target is not None):
             # Looked from close up: a frontier still there (behind furniture,
             # past the sonar's range) would otherwise be picked again a cell
             # further on, and the robot would circle it for ever.
-            self._retire(self._target)
+            reached = self._target
+            self._retire(reached)
             self._target = None
+            if reached.crossing and self._start_probe(pose, grid, unknown, reached,
+                                                      speed_limits):
+                return self._probing(pose, speed_limits, scan, grid, low_grid) or (0.0, 0.0)
         if (self._follower is None or self._follower.reached
                 or self._since_plan >= self.config.replan_every
                 or self._vetoes >= self.config.stuck_steps):
@@ -499,7 +567,178 @@ class FrontierExplorer:
                 self.stats["guard"] += 1
             else:
                 self._vetoes = 0
+            self._recent.append((float(pose[0]), float(pose[1]), vetoed is not None))
         return float(v), float(omega)
+
+    def _keep_pose(self, pose: np.ndarray) -> None:
+        """Add ``pose`` to the driven poses, its loops erased.
+
+        A pose within half a cell (and a turn moving the chassis' far corner
+        less than that) of one kept lately drops every pose kept after that
+        one: the retrace backs over the way the robot came, not over each
+        creep and back-off it made on the spot.
+        """
+        if self.config.backtrack is None:
+            return
+        x, y, th = (float(v) for v in pose[:3])
+        step = 0.5 * self.spec.resolution
+        recent = self._poses[-LOOP_POSES:]
+        for j in range(len(recent) - 1, -1, -1):
+            px, py, pth = recent[j]
+            if (math.hypot(x - px, y - py) < step
+                    and abs(math.remainder(th - pth, math.tau)) * self._lever < step):
+                del self._poses[len(self._poses) - len(recent) + j + 1:]
+                return
+        self._poses.append((x, y, th))
+        # Enough poses for ``backtrack`` metres driven, turns included.
+        cap = 4 * math.ceil(self.config.backtrack / step) + 1
+        if len(self._poses) > 2 * cap:
+            del self._poses[:-cap]
+
+    def _boxed_in_place(self, pose: np.ndarray) -> bool:
+        """Whether the robot stayed within ``progress`` of here for ``patience`` steps.
+
+        And whether the guard vetoed at least ``stuck_steps`` of their commands.
+        """
+        cfg = self.config
+        if cfg.backtrack is None or len(self._recent) < cfg.patience:
+            return False
+        pts = np.array([(x, y) for x, y, _ in self._recent])
+        near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]).max() < cfg.progress
+        return bool(near and sum(v for *_, v in self._recent) >= cfg.stuck_steps)
+
+    def _start_retrace(self, pose: np.ndarray, grid: np.ndarray, speed_limits) -> bool:
+        """Start backing out over the kept poses; False if there are none to back over.
+
+        The retrace ends at the first kept pose at least the footprint's
+        reach back along the track where the map leaves the robot room to
+        turn, as the guard judges it (no obstacle cell within the
+        footprint's reach plus the guard's margin; unknown cells count free,
+        as for every plan), or ``backtrack`` metres back, or where the
+        memory ends.
+        """
+        if len(self._poses) < 2:
+            return False
+        cfg, spec = self.config, self.spec
+        margin = (self.guard_config or GuardConfig()).margin
+        roomy = clearance_grid(np.asarray(grid) >= cfg.obstacle_threshold, spec) \
+            >= self._lever + margin
+        xy = np.array([p[:2] for p in self._poses])
+        back = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy[::-1], axis=0).T))])
+        rows, cols = spec.world_to_cell(xy[::-1, 0], xy[::-1, 1], check=False)
+        ok = spec.in_bounds(rows, cols)
+        fits = np.zeros(len(xy), bool)
+        fits[ok] = roomy[rows[ok], cols[ok]]
+        stop = np.nonzero(fits & (back >= self._lever))[0]
+        within = np.nonzero(back <= cfg.backtrack)[0]
+        end = int(stop[0]) if stop.size and stop[0] <= within[-1] else int(within[-1])
+        if end == 0:
+            return False
+        poses = np.array(self._poses[::-1][:end + 1])
+        del self._poses[len(self._poses) - end:]
+        speed = float(speed_limits[0]) * (self.guard_config or GuardConfig()).creep_fraction
+        self._retrace = Retrace(poses, max_v=speed, max_omega=float(speed_limits[1]),
+                                tolerance=0.5 * spec.resolution, lever=self._lever)
+        self._retrace_idle = 0
+        self._follower, self.path = None, None
+        self.stats["retraces"] += 1
+        return True
+
+    def _start_probe(self, pose: np.ndarray, grid: np.ndarray, unknown: np.ndarray,
+                     target: _Target, speed_limits) -> bool:
+        """Start driving through the barrier the priced way to ``target``'s frontier crosses.
+
+        Called where the robot has looked at that barrier from its free side
+        and the frontier is still shut off. The way (:func:`planner.crossing_path`
+        on the tight field, the one the crossing was priced on, at
+        :func:`planner.barrier_cost` plus ``crossing_cost · (1 − c / R)⁺``
+        for a cell ``c`` metres from the nearest mapped obstacle, ``R`` the
+        full inflation: through the middle of a gap, not along a jamb) is
+        driven at the guard's creep speed up to the footprint's reach past
+        its last barrier cell, with the guard, which reads the echoes, not
+        the map, as the only check: jamb blur the map holds across a
+        doorway is not there, and a real wall stops the robot before it
+        touches. False (nothing started) when ``probe`` is off, the way is
+        open now, it meets its first barrier cell farther than
+        ``resolve_range`` from the robot (not the barrier it has looked at),
+        or a barrier within ``resolve_range`` of this one was driven into
+        before.
+        """
+        cfg, spec = self.config, self.spec
+        if not cfg.probe or target.cluster is None or cfg.resolve_range is None:
+            return False
+        start = (float(pose[0]), float(pose[1]))
+        plan_map = self._plan_map(start, grid)
+        fld = list(self._fields(plan_map))[-1]
+        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
+        if not spec.in_bounds(r0, c0):
+            return False
+        near = clearance_grid(plan_map >= cfg.obstacle_threshold, spec)
+        cost = barrier_cost(fld, cfg.crossing_cost) + cfg.crossing_cost * np.clip(
+            1.0 - near / max(cfg.robot_radius, spec.resolution), 0.0, 1.0)
+        cells = crossing_path(cost, spec, (r0, c0), target.cluster)
+        if cells is None:
+            return False
+        shut = ~fld.free[cells[:, 0], cells[:, 1]]
+        if not shut.any():
+            return False                          # open now: the next plan takes it
+        xs, ys = spec.cell_to_world(cells[:, 0], cells[:, 1])
+        first = int(np.argmax(shut))
+        here = (float(xs[first]), float(ys[first]))
+        r = cfg.resolve_range
+        if math.hypot(here[0] - start[0], here[1] - start[1]) > r or any(
+                math.hypot(here[0] - x, here[1] - y) <= r for x, y in self._probed):
+            return False
+        last = len(shut) - 1 - int(np.argmax(shut[::-1]))
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xs), np.diff(ys)))])
+        keep = along <= along[last] + self._lever + spec.resolution
+        path = np.stack([xs[keep], ys[keep]], axis=1)
+        path[0] = start
+        speed = float(speed_limits[0]) * (self.guard_config or GuardConfig()).creep_fraction
+        fcfg = dataclasses.replace(self.follower_config or FollowerConfig(),
+                                   max_v=speed, min_v=min(speed, 0.5 * speed))
+        self._probe = PathFollower(path, fcfg)
+        self._probe_best, self._probe_since = math.inf, 0
+        self._probed.append(here)
+        self._follower, self.path = None, path
+        self.stats["probes"] += 1
+        return True
+
+    def _probing(self, pose, speed_limits, scan, grid, low_grid) -> tuple[float, float] | None:
+        """Return the next command of the drive through a barrier, or None once it has ended.
+
+        It ends at the far end of its path, or after ``patience`` steps
+        without getting ``progress`` nearer to it (the guard holds the robot
+        at something real); then a plan is made from where the robot stands.
+        """
+        pr = self._probe
+        end = pr.goal
+        d = math.hypot(float(end[0]) - pose[0], float(end[1]) - pose[1])
+        if d < self._probe_best - self.config.progress:
+            self._probe_best, self._probe_since = d, 0
+        else:
+            self._probe_since += 1
+        v, omega = pr.command(pose)
+        if pr.reached or self._probe_since >= self.config.patience:
+            self._probe = None
+            self._follower, self.path = None, None
+            self._recent.clear()
+            return None
+        return self._guarded(pose, v, omega, speed_limits, scan, grid, low_grid)
+
+    def _retracing(self, pose, speed_limits, scan, grid, low_grid) -> tuple[float, float] | None:
+        """Return the next command of the retrace, or None once it has ended (then a plan)."""
+        rt = self._retrace
+        visited = rt.index
+        v, omega = rt.command(pose)
+        self._retrace_idle = 0 if rt.index > visited else self._retrace_idle + 1
+        if rt.reached or self._retrace_idle >= self.config.patience:
+            # Out (or held where it is for as long as a target would be):
+            # plan again from here.
+            self._retrace = None
+            self._recent.clear()
+            return None
+        return self._guarded(pose, v, omega, speed_limits, scan, grid, low_grid)
 
     # ---------------------------------------------------------------- internals
 
@@ -549,31 +788,29 @@ class FrontierExplorer:
         self._since_plan = 0
         self._vetoes = 0
         self.stats["plans"] += 1
-        # The robot stands where it is: whatever the map says under it is blur.
         start = (float(pose[0]), float(pose[1]))
-        plan_map = clear_discs(grid, spec, [start], cfg.robot_radius + 0.5 * spec.resolution,
-                               min(cfg.free_threshold, 0.5) - 0.05)
+        plan_map = self._plan_map(start, grid)
         front = frontier_mask(plan_map, unknown, free_threshold=cfg.free_threshold)
         clusters = frontier_clusters(front, spec, self._min_frontier)
         looks = self._look_cells(plan_map, unknown)
         found = None
         fields = list(self._fields(plan_map))
-        choices = [(fld, partial(self._nearest_frontier, looks=looks)) for fld in fields]
+        choices = [(fld, partial(self._nearest_frontier, looks=looks), False) for fld in fields]
         # No frontier reachable: drive to the reachable cell nearest to one, to
         # look again from close up (through a 25° cone a doorway seen from afar
         # looks shut; close up the sonar sees through it).
-        choices += [(fld, self._approach_frontier) for fld in fields]
+        choices += [(fld, self._approach_frontier, False) for fld in fields]
         if cfg.resolve_range is not None:
             # None within range either: go where the cheapest way through the
             # map's barriers to one leaves the reachable space, and look there.
-            choices += [(fld, self._cross_to_frontier) for fld in fields]
-        for fld, pick in choices:
+            choices += [(fld, self._cross_to_frontier, True) for fld in fields]
+        for fld, pick, crossing in choices:
             target = pick(fld, clusters, start)
             if target is None:
                 continue
             path = astar(fld, spec, start, target[:2])
             if path is not None and len(path) >= 2:
-                found = (target, shortcut(np.asarray(path, dtype=np.float64), fld))
+                found = (target, shortcut(np.asarray(path, dtype=np.float64), fld), crossing)
                 break
         if found is None and not any(self._start_free(fld, start) for fld in fields):
             # The map closes in on the robot (blur around where it stands): no
@@ -601,21 +838,30 @@ class FrontierExplorer:
             self._follower, self.path, self._target = None, None, None
             return
         self._boxed_in = 0
-        (tx, ty, cluster), path = found
+        (tx, ty, cluster), path, crossing = found
         t = self._target
         if t is not None and math.hypot(tx - t.xy[0], ty - t.xy[1]) <= cfg.blacklist_radius:
             # The same place, picked again a cell or two off (the map moved):
             # it keeps its patience, or a robot stuck in front of it would
             # reset the count on every plan and never give it up.
-            t.xy, t.cluster = (tx, ty), cluster
+            t.xy, t.cluster, t.crossing = (tx, ty), cluster, crossing
         else:
             self._target = _Target((tx, ty), math.hypot(tx - start[0], ty - start[1]),
-                                   cluster=cluster)
+                                   cluster=cluster, crossing=crossing)
         self.path = path
         if self._follower is None:
             self._follower = PathFollower(path, self.follower_config)
         else:
             self._follower.reset(path)
+
+    def _plan_map(self, start: tuple[float, float], grid: np.ndarray) -> np.ndarray:
+        """Return the map to plan on from ``start``, the robot's footprint there cleared.
+
+        The robot stands there, so what the map says under it is blur.
+        """
+        cfg, spec = self.config, self.spec
+        return clear_discs(grid, spec, [start], cfg.robot_radius + 0.5 * spec.resolution,
+                           min(cfg.free_threshold, 0.5) - 0.05)
 
     def _fields(self, plan_map: np.ndarray):
         """Yield the planning fields to try: full inflation first, then the tight one.

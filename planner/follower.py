@@ -1,4 +1,9 @@
-"""Pure-pursuit path follower for a differential-drive (unicycle) robot, pure numpy."""
+"""Path following for a differential-drive (unicycle) robot, pure numpy.
+
+:class:`PathFollower` is pure pursuit, forwards along a planned path;
+:class:`Retrace` drives back over poses the robot has been through, in
+reverse gear.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FollowerConfig", "PathFollower"]
+__all__ = ["FollowerConfig", "PathFollower", "Retrace"]
 
 
 @dataclass(frozen=True)
@@ -249,4 +254,86 @@ class PathFollower:
         if abs(kappa) > 0:
             v = min(v, cfg.max_omega / abs(kappa))
         omega = max(-cfg.max_omega, min(cfg.max_omega, v * kappa))
+        return float(v), float(omega)
+
+
+class Retrace:
+    """Undo a recorded motion: visit its poses newest first, driving backwards, headings restored.
+
+    The way out of a place the robot drove into but has no room to turn
+    in (a dead end as wide as its circumscribed circle): the poses it went
+    through held its footprint in that order, so running them in reverse
+    holds it too, the turns it made on the way in undone on the way out,
+    where any new plan would begin with the turn there is no room for.
+
+    Parameters
+    ----------
+    poses : (N, 3) array_like
+        World poses ``(x, y, θ)`` to visit, in order (the most recent first), N ≥ 1.
+    max_v : float
+        Speed limit, m/s (> 0); the robot backs at up to this.
+    max_omega : float
+        Turn-rate limit, rad/s (> 0).
+    tolerance : float
+        A pose is visited once the robot is no more than this (m, > 0) short
+        of it along its heading and within ``tolerance / lever`` rad of its
+        heading, ``lever`` being the footprint's reach (so a heading error
+        moves the chassis' far corner no more than a position error does).
+    lever : float, default 0.3
+        Distance (m, > 0) from the centre to the footprint's farthest point.
+
+    Notes
+    -----
+    Per pose, the speed is ``k · (along-heading gap)`` (negative: behind)
+    and the turn rate steers the heading to the pose's, plus a lateral
+    correction that brings the robot back onto the recorded track
+    (the sign flipped in reverse gear, where turning left moves the centre
+    right).
+    """
+
+    #: Gains: speed per metre of gap (1/s), turn rate per radian of heading error (1/s),
+    #: heading correction per metre of lateral error (rad/m).
+    K_V, K_TURN, K_LATERAL = 2.0, 2.0, 1.0
+
+    def __init__(self, poses, *, max_v: float, max_omega: float, tolerance: float,
+                 lever: float = 0.3) -> None:
+        p = np.asarray(poses, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 1:
+            raise ValueError(f"poses must have shape (N, 3) with N >= 1, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError("poses contain NaN or infinite values")
+        for name, v in (("max_v", max_v), ("max_omega", max_omega), ("tolerance", tolerance),
+                        ("lever", lever)):
+            if not (isinstance(v, int | float | np.floating) and not isinstance(v, bool)
+                    and math.isfinite(v) and v > 0):
+                raise ValueError(f"Retrace {name} must be finite and > 0, got {v!r}")
+        self.poses = p
+        self.max_v, self.max_omega = float(max_v), float(max_omega)
+        self.tolerance = float(tolerance)
+        self._turn_tol = float(tolerance) / float(lever)
+        self.index = 0
+        self.reached = False
+
+    def command(self, pose) -> tuple[float, float]:
+        """``(v, ω)`` for the robot at ``pose = (x, y, θ)``; ``(0, 0)`` once all are visited."""
+        q = np.asarray(pose, dtype=np.float64).reshape(-1)
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"pose must be a finite (x, y, theta), got {pose!r}")
+        x, y, th = (float(v) for v in q)
+        c, s = math.cos(th), math.sin(th)
+        while self.index < len(self.poses):
+            tx, ty, tth = self.poses[self.index]
+            along = (tx - x) * c + (ty - y) * s
+            lateral = -(tx - x) * s + (ty - y) * c
+            err = _wrap(tth - th)
+            if along < -self.tolerance or abs(err) > self._turn_tol:
+                break
+            self.index += 1
+        else:
+            self.reached = True
+            return 0.0, 0.0
+        v = max(-self.max_v, min(self.max_v, self.K_V * along))
+        back = -1.0 if v < 0 else 1.0
+        want = err + back * math.atan(self.K_LATERAL * lateral)
+        omega = max(-self.max_omega, min(self.max_omega, self.K_TURN * want))
         return float(v), float(omega)

@@ -24,8 +24,8 @@ from ..fusion.sonar import cached_njit
 from ..fusion.types import GridSpec
 from .field import FieldConfig, PotentialField, check_point
 
-__all__ = ["astar", "astar_length", "barrier_cost", "crossing_distance", "grid_graph",
-           "navigation_function"]
+__all__ = ["astar", "astar_length", "barrier_cost", "crossing_distance", "crossing_path",
+           "grid_graph", "navigation_function"]
 
 _SQRT2 = math.sqrt(2.0)
 _MOVES = (
@@ -89,6 +89,16 @@ def barrier_cost(fld: PotentialField, crossing_cost: float) -> np.ndarray:
     return 1.0 + np.where(fld.free, 0.0, float(crossing_cost) * evidence)
 
 
+def _checked_cost(cost, spec: GridSpec) -> np.ndarray:
+    """``cost`` as float64 if it has the grid's shape and is finite and >= 1, else ValueError."""
+    cost = np.asarray(cost, dtype=np.float64)
+    if cost.shape != tuple(spec.shape):
+        raise ValueError(f"cost has shape {cost.shape}, spec.shape is {spec.shape}")
+    if not (np.all(np.isfinite(cost)) and np.all(cost >= 1.0)):
+        raise ValueError("cost must be finite and >= 1 everywhere")
+    return cost
+
+
 def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell, *,
                       return_sources: bool = False):
     """Geodesic distance (m) to ``goal_cell`` where each cell's ``cost`` multiplies its steps.
@@ -119,11 +129,7 @@ def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell, *,
     -------
     (H, W) float64, and with ``return_sources`` an (H, W) int array
     """
-    cost = np.asarray(cost, dtype=np.float64)
-    if cost.shape != tuple(spec.shape):
-        raise ValueError(f"cost has shape {cost.shape}, spec.shape is {spec.shape}")
-    if not (np.all(np.isfinite(cost)) and np.all(cost >= 1.0)):
-        raise ValueError("cost must be finite and >= 1 everywhere")
+    cost = _checked_cost(cost, spec)
     h, w = cost.shape
     cells = np.asarray(goal_cell)
     one = cells.shape == (2,)
@@ -148,6 +154,47 @@ def crossing_distance(cost: np.ndarray, spec: GridSpec, goal_cell, *,
         return dist
     src = np.where(np.isfinite(dist.reshape(-1)), src, -1)
     return dist, src.reshape(h, w)
+
+
+def crossing_path(cost: np.ndarray, spec: GridSpec, start_cell, goal_cells) -> np.ndarray | None:
+    """Return the cheapest way from ``start_cell`` to the nearest of ``goal_cells`` at ``cost``.
+
+    The path whose length :func:`crossing_distance` measures: every cell
+    passable, a move between 8-neighbours costing its length times the mean
+    of its two cells' cost factors.
+
+    Parameters
+    ----------
+    cost : (H, W) array_like
+        Cost factor of each cell, finite and ≥ 1.
+    spec : fusion.GridSpec
+    start_cell : (row, col)
+    goal_cells : (n, 2) array of (row, col)
+
+    Returns
+    -------
+    (N, 2) int array of (row, col), from ``start_cell`` to a goal cell
+    (N = 1 when the start is one), or None when no goal can be reached.
+    """
+    cost = _checked_cost(cost, spec)
+    h, w = cost.shape
+    goals = np.asarray(goal_cells).reshape(-1, 2).astype(np.int64)
+    r0, c0 = (int(v) for v in start_cell)
+    cells = np.vstack([goals, [[r0, c0]]])
+    if goals.shape[0] == 0 or not np.all((0 <= cells[:, 0]) & (cells[:, 0] < h)
+                                         & (0 <= cells[:, 1]) & (cells[:, 1] < w)):
+        raise ValueError(f"start_cell and goal_cells must be non-empty cells of the {h}x{w} grid")
+    graph = grid_graph(np.ones((h, w), bool), spec.resolution, cost=cost)
+    dist, pred = dijkstra(graph, indices=r0 * w + c0, return_predecessors=True)
+    ids = goals[:, 0] * w + goals[:, 1]
+    k = int(ids[np.argmin(dist[ids])])
+    if not np.isfinite(dist[k]):
+        return None
+    way = [k]
+    while way[-1] != r0 * w + c0:
+        way.append(int(pred[way[-1]]))
+    way = np.array(way[::-1])
+    return np.stack([way // w, way % w], axis=1)
 
 
 def _source_rows(nodes: np.ndarray, ids: np.ndarray) -> np.ndarray:

@@ -25,8 +25,15 @@ def _bench(out, *extra):
             "--preset", "tiny", "--out", str(out), *extra]
 
 
-def test_killed_part_way_then_resumed_gives_every_row_once(tmp_path):
-    out = tmp_path / "res"
+@pytest.fixture(scope="module")
+def resumed(tmp_path_factory):
+    """A bench killed once its first task file is written, then run again to the end.
+
+    Returns the folder, the task files left by the killed run, the task
+    files after the resumed one, the resumed run's stdout and the kill's
+    return code.
+    """
+    out = tmp_path_factory.mktemp("bench") / "res"
     proc = subprocess.Popen(_bench(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True)
     tasks = out / "tasks"
@@ -43,13 +50,18 @@ def test_killed_part_way_then_resumed_gives_every_row_once(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)  # the run's own process group: parent + workers
         proc.wait()
     first = snapshot(tasks)
-    assert len(first) >= 1
-    assert not (out / "results.csv").exists() or proc.returncode == 0
+    killed_csv = (out / "results.csv").exists()
     res = subprocess.run(_bench(out), capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    assert f"{len(first)} already done" in res.stdout
+    return out, first, snapshot(tasks), res.stdout, proc.returncode, killed_csv
+
+
+def test_killed_part_way_then_resumed_gives_every_row_once(resumed):
+    out, first, after, stdout, killed_rc, killed_csv = resumed
+    assert len(first) >= 1
+    assert not killed_csv or killed_rc == 0
+    assert f"{len(first)} already done" in stdout
     # Finished task files were kept as they were, not recomputed.
-    after = snapshot(tasks)
     assert all(after[name] == data for name, data in first.items())
     rows = _rows(out)
     keys = [tuple(r[k] for k in KEYS) for r in rows]
@@ -71,15 +83,17 @@ def test_killed_part_way_then_resumed_gives_every_row_once(tmp_path):
     res = subprocess.run(_bench(out), capture_output=True, text=True, timeout=300)
     assert res.returncode == 0
     assert "0 tasks run, 2 already done" in res.stdout
-    assert snapshot(tasks) == after
+    assert snapshot(out / "tasks") == after
 
 
-def test_ray_backend_gives_the_same_rows(tmp_path):
+def test_ray_backend_gives_the_same_rows(resumed, tmp_path):
+    # The local rows are the resumed run's: every task file there was written
+    # by the local pool, the killed run's and the resumed run's alike.
     pytest.importorskip("ray")
-    local, remote = tmp_path / "local", tmp_path / "ray"
-    for out, extra in ((local, ()), (remote, ("--backend", "ray", "--workers", "2"))):
-        res = subprocess.run(_bench(out, *extra), capture_output=True, text=True, timeout=600)
-        assert res.returncode == 0, res.stderr
+    local, remote = resumed[0], tmp_path / "ray"
+    res = subprocess.run(_bench(remote, "--backend", "ray", "--workers", "2"),
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
 
     def strip(rows):
         return sorted(tuple((k, v) for k, v in r.items() if k != "planning_time_s")

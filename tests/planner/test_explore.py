@@ -14,13 +14,17 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from planner_helpers import ideal_sense, unicycle
 
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import (
     ExploreConfig,
     FrontierExplorer,
+    Retrace,
     clearance_grid,
+    footprint_distances,
     free_for_robot,
     frontier_clusters,
     frontier_mask,
@@ -56,21 +60,26 @@ def _rooms(rng: np.random.Generator) -> np.ndarray:
     return occ
 
 
-def _explore(truth, spec, start, steps=2500):
-    grid = np.full(spec.shape, 0.5, np.float32)
-    seen = np.zeros(spec.shape, bool)
-    ex = FrontierExplorer(spec, ExploreConfig(robot_radius=0.25, tight_radius=0.2), BOX)
-    pose = np.array(start, float)
+def _drive(ex, truth, spec, pose, grid, seen, *, reach=SENSE, steps=2500):
+    """Sense ideally, command, move, until done or ``steps``; the worst clearance of the centre."""
     clr = clearance_grid(truth, spec)
     worst = math.inf
     for _ in range(steps):
-        ideal_sense(truth, spec, pose, grid, seen, reach=SENSE)
+        ideal_sense(truth, spec, pose, grid, seen, reach=reach)
         v, w = ex.command(pose, grid, ~seen, speed_limits=LIMITS)
         if ex.done:
             break
         for p in unicycle(pose, v, w, DT):
             r, c = spec.world_to_cell(p[0], p[1])
             worst = min(worst, clr[r, c])
+    return worst
+
+
+def _explore(truth, spec, start, steps=2500):
+    grid = np.full(spec.shape, 0.5, np.float32)
+    seen = np.zeros(spec.shape, bool)
+    ex = FrontierExplorer(spec, ExploreConfig(robot_radius=0.25, tight_radius=0.2), BOX)
+    worst = _drive(ex, truth, spec, np.array(start, float), grid, seen, steps=steps)
     return ex, seen, worst
 
 
@@ -463,3 +472,163 @@ def test_a_frontier_past_a_blurred_door_is_looked_at_from_the_door():
             pass
     assert blind.done
     assert math.dist(pose[:2], (2.0, 1.0)) < 0.1
+
+
+def _notch():
+    """A 6 m x 5 m room, and in its top wall a notch 0.65 m wide and 0.4 m deep (x 2.6-3.25 m).
+
+    A robot that drove up beside the notch's west wall and turned into it
+    on an arc (``_into_notch``) faces across it, east: the notch's top and
+    east walls lie 0.2 m from its centre, nearer than its circumscribed
+    radius (0.25 m) plus the guard's margin, so it cannot turn there, and
+    creeping ahead or backing off moves it only along the notch.
+    """
+    spec = GridSpec((0.0, 0.0), 0.05, (120, 120))
+    X, Y = spec.cell_centres()
+    truth = (X < 0.05) | (X > 5.95) | (Y < 0.05) | (Y > 5.0)
+    truth &= ~((X > 2.5) & (X < 3.3) & (Y > 4.9) & (Y < 5.45))
+    return spec, truth
+
+
+def _into_notch():
+    """The drive in: north along x = 2.8 m, then a quarter circle (0.25 m) to (3.05, 5.2), east."""
+    line = [(2.8, y, math.pi / 2) for y in np.arange(2.5, 4.95, 0.05)]
+    arc = [(3.05 - 0.25 * math.cos(a), 4.95 + 0.25 * math.sin(a), math.pi / 2 - a)
+           for a in np.linspace(0.0, math.pi / 2, 16)]
+    return np.array(line + arc)
+
+
+@pytest.mark.parametrize("backtrack", [3.0, None])
+def test_a_notch_too_tight_to_turn_in_is_backed_out_of_over_the_track(backtrack):
+    # The robot drove into the notch on an arc and faces across it; the room
+    # still has unseen corners. Every way out begins with a turn the guard
+    # vetoes (the map within 1 m stands in for a scan), and creeping ahead or
+    # backing off leaves it in the notch. Backing out over its own track, the
+    # arc undone, gets it to where it can turn, and it explores the rest.
+    spec, truth = _notch()
+    occ_xy = np.stack(spec.cell_to_world(*np.nonzero(truth)), axis=1)
+    drive = _into_notch()
+    gaps = [footprint_distances(occ_xy, p, BOX).min() - spec.resolution / 2 for p in drive]
+    assert min(gaps) >= 0.04                             # the drive in was a legal one
+    grid = np.full(spec.shape, 0.5, np.float32)
+    seen = np.zeros(spec.shape, bool)
+    cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2, backtrack=backtrack)
+    ex = FrontierExplorer(spec, cfg, BOX)
+    for p in drive:
+        ideal_sense(truth, spec, p, grid, seen, reach=1.5)
+        ex.command(p, grid, ~seen, speed_limits=LIMITS)
+    pose = drive[-1].copy()
+    worst = _drive(ex, truth, spec, pose, grid, seen, reach=1.5, steps=1500)
+    reach = reachable_component(free_for_robot(truth, spec, HALF_WIDTH), spec, (3.0, 2.0))
+    if backtrack is None:
+        # The premise: without the retrace the robot never gets out.
+        assert pose[1] > 4.9, pose
+        assert seen[reach].mean() < 0.9
+        return
+    assert ex.stats["retraces"] >= 1, ex.stats
+    assert ex.done, (ex.stats, pose)
+    assert seen[reach].mean() >= 0.99
+    assert worst >= HALF_WIDTH - spec.resolution / 2
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 0.4), st.floats(-1.2, 1.2)), min_size=1, max_size=8))
+def test_a_retrace_undoes_a_motion_and_stays_on_its_track(legs):
+    # A unicycle drives legs of (v, ω), each for 1 s, the poses kept every
+    # 2.5 cm or 0.08 rad; retracing them must bring it back to where it
+    # started, heading included, never straying from the driven track.
+    pose = np.array((0.0, 0.0, 0.3))
+    kept = [pose.copy()]
+    track = [pose[:2].copy()]
+    for v, w in legs:
+        for _ in range(5):
+            for p in unicycle(pose, v, w, DT, substeps=8):
+                track.append(p[:2].copy())
+                last = kept[-1]
+                if math.dist(p[:2], last[:2]) >= 0.025 or \
+                        abs(math.remainder(p[2] - last[2], math.tau)) * 0.3 >= 0.025:
+                    kept.append(p.copy())
+    kept.append(pose.copy())
+    rt = Retrace(np.array(kept[::-1]), max_v=0.2, max_omega=1.5, tolerance=0.025, lever=0.3)
+    track = np.array(track)
+    far = 0.0
+    for _ in range(2000):
+        v, w = rt.command(pose)
+        if rt.reached:
+            break
+        assert v <= 0.025 * Retrace.K_V + 1e-12               # reverse gear (at most a nudge)
+        for p in unicycle(pose, v, w, DT, substeps=8):
+            far = max(far, np.hypot(*(track - p[:2]).T).min())
+    assert rt.reached
+    assert math.dist(pose[:2], kept[0][:2]) <= 0.05
+    assert abs(math.remainder(pose[2] - kept[0][2], math.tau)) <= 0.1
+    assert far <= 0.05
+
+
+def test_retrace_refuses_bad_input():
+    for bad in (np.zeros((0, 3)), np.zeros((3, 2)), [[0.0, np.nan, 0.0]]):
+        with pytest.raises(ValueError, match="poses"):
+            Retrace(bad, max_v=0.2, max_omega=1.0, tolerance=0.02)
+    for kw in ({"max_v": 0.0}, {"max_omega": -1.0}, {"tolerance": math.inf}, {"lever": True}):
+        args = {"max_v": 0.2, "max_omega": 1.0, "tolerance": 0.02, **kw}
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            Retrace([[0.0, 0.0, 0.0]], **args)
+    with pytest.raises(ValueError, match="pose"):
+        Retrace([[0.0, 0.0, 0.0]], max_v=0.2, max_omega=1.0, tolerance=0.02).command((0, 0))
+
+
+def _ring_scan(truth, spec, pose, *, beams=16, aperture=APERTURE, reach=3.0, sub=9):
+    """An ideal sonar ring on the chassis' edge: each cone's range is its nearest hit."""
+    from sonarsift.fusion import SonarScan
+
+    axes = pose[2] + np.arange(beams) * 2 * math.pi / beams
+    poses = np.stack([pose[0] + 0.15 * np.cos(axes), pose[1] + 0.15 * np.sin(axes), axes], 1)
+    a = np.repeat(axes, sub) + np.tile(np.linspace(-aperture / 2, aperture / 2, sub), beams)
+    t = np.arange(0.0, reach, spec.resolution / 4)
+    xs = np.repeat(poses[:, 0], sub)[:, None] + np.cos(a)[:, None] * t
+    ys = np.repeat(poses[:, 1], sub)[:, None] + np.sin(a)[:, None] * t
+    r, c = spec.world_to_cell(xs, ys, check=False)
+    inside = spec.in_bounds(r, c)
+    hit = truth[np.where(inside, r, 0), np.where(inside, c, 0)] & inside
+    first = np.where(hit.any(axis=1), t[np.argmax(hit, axis=1)], np.inf)
+    ranges = first.reshape(beams, sub).min(axis=1)
+    no_echo = ~np.isfinite(ranges)
+    return SonarScan(ranges=np.where(no_echo, reach, ranges), poses=poses, aperture=aperture,
+                     min_range=0.02, max_range=reach, no_echo=no_echo)
+
+
+@pytest.mark.parametrize("door", [True, False])
+@pytest.mark.parametrize("probe", [True, False])
+def test_a_blurred_barrier_is_driven_through_only_where_the_echoes_let_the_robot(door, probe):
+    # The map holds the door (y 3.2-4.2 m) at P 0.7, whatever the robot sees,
+    # as jamb blur that close-up readings through the doorway never clear.
+    # Having looked at it from its free side, the robot drives through along
+    # the priced way, the guard reading an ideal sonar ring on the ground
+    # truth: through the real door it gets into the second room; where the
+    # truth has a wall instead it is stopped before touching it.
+    spec, grid, unknown = _blurred_door_world()
+    truth = np.zeros(spec.shape, bool)
+    truth[[0, -1], :] = truth[:, [0, -1]] = True
+    truth[:, 40] = True
+    if door:
+        truth[32:42, 40] = False
+    cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2, resolve_range=0.7, probe=probe)
+    ex = FrontierExplorer(spec, cfg, BOX)
+    pose = np.array((2.0, 1.0, 0.0))
+    clr = clearance_grid(truth, spec)
+    worst, far = math.inf, -math.inf
+    for _ in range(600):
+        v, w = ex.command(pose, grid, unknown, speed_limits=LIMITS,
+                          scan=_ring_scan(truth, spec, pose))
+        if ex.done:
+            break
+        for p in unicycle(pose, v, w, DT):
+            r, c = spec.world_to_cell(p[0], p[1])
+            worst = min(worst, clr[r, c])
+            far = max(far, p[0])
+    assert ex.stats["probes"] == (1 if probe else 0), ex.stats
+    assert worst >= HALF_WIDTH - RES / 2
+    if door and probe:
+        assert far > 4.0 + 0.25, far                     # through, into the second room
+    else:
+        assert far < 4.0, far                            # never past the wall

@@ -14,6 +14,7 @@ from sonarsift.planner import (
     astar,
     astar_length,
     crossing_distance,
+    crossing_path,
     navigation_function,
 )
 
@@ -247,3 +248,33 @@ def test_crossing_distance_refuses_bad_sources(cells):
 def test_crossing_distance_refuses_bad_costs(cost, match):
     with pytest.raises(ValueError, match=match):
         crossing_distance(cost, GridSpec((0.0, 0.0), 0.1, (4, 4)), (0, 0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(3, 12), st.integers(3, 12), st.integers(1, 5), st.integers(0, 2**32 - 1))
+def test_crossing_path_costs_what_crossing_distance_measures(h, w, n, seed):
+    """An 8-connected way from the start to a goal cell whose priced length, summed move by
+    move, is the crossing distance from the goals at the start."""
+    rng = np.random.default_rng(seed)
+    spec = GridSpec((0.0, 0.0), 0.1, (h, w))
+    cost = 1.0 + rng.uniform(0.0, 20.0, (h, w)) * (rng.random((h, w)) < 0.4)
+    goals = np.column_stack([rng.integers(h, size=n), rng.integers(w, size=n)])
+    start = (int(rng.integers(h)), int(rng.integers(w)))
+    way = crossing_path(cost, spec, start, goals)
+    assert tuple(way[0]) == start
+    assert any((way[-1] == g).all() for g in goals)
+    steps = np.abs(np.diff(way, axis=0))
+    assert np.all(steps.max(axis=1) == 1)
+    priced = sum(0.1 * math.hypot(*s) * 0.5 * (cost[tuple(a)] + cost[tuple(b)])
+                 for s, a, b in zip(steps, way[:-1], way[1:], strict=True))
+    assert priced == pytest.approx(crossing_distance(cost, spec, goals)[start], abs=1e-9)
+
+
+def test_crossing_path_refuses_bad_input():
+    spec = GridSpec((0.0, 0.0), 0.1, (4, 4))
+    with pytest.raises(ValueError, match="cells"):
+        crossing_path(np.ones((4, 4)), spec, (0, 0), np.zeros((0, 2), int))
+    with pytest.raises(ValueError, match="cells"):
+        crossing_path(np.ones((4, 4)), spec, (0, 9), [[1, 1]])
+    with pytest.raises(ValueError, match=">= 1"):
+        crossing_path(np.zeros((4, 4)), spec, (0, 0), [[1, 1]])

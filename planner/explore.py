@@ -795,24 +795,33 @@ class FrontierExplorer:
         looks = self._look_cells(plan_map, unknown)
         found = None
         fields = list(self._fields(plan_map))
-        choices = [(fld, partial(self._nearest_frontier, looks=looks), False) for fld in fields]
+        choices = [(k, partial(self._nearest_frontier, looks=looks), False)
+                   for k in range(len(fields))]
         # No frontier reachable: drive to the reachable cell nearest to one, to
         # look again from close up (through a 25° cone a doorway seen from afar
         # looks shut; close up the sonar sees through it).
-        choices += [(fld, self._approach_frontier, False) for fld in fields]
+        choices += [(k, self._approach_frontier, False) for k in range(len(fields))]
         if cfg.resolve_range is not None:
             # None within range either: go where the cheapest way through the
             # map's barriers to one leaves the reachable space, and look there.
-            choices += [(fld, self._cross_to_frontier, True) for fld in fields]
-        for fld, pick, crossing in choices:
-            target = pick(fld, clusters, start)
+            choices += [(k, self._cross_to_frontier, True) for k in range(len(fields))]
+        # One wavefront from the robot per field, made when first needed and
+        # shared by every pick on it (None where the robot's cell is not free).
+        waves: dict[int, np.ndarray | None] = {}
+        for k, pick, crossing in choices:
+            fld = fields[k]
+            if k not in waves:
+                waves[k] = self._wavefront(fld, start)
+            dist = waves[k]
+            target = None if dist is None else pick(fld, dist, clusters, start)
             if target is None:
                 continue
             path = astar(fld, spec, start, target[:2])
             if path is not None and len(path) >= 2:
                 found = (target, shortcut(np.asarray(path, dtype=np.float64), fld), crossing)
                 break
-        if found is None and not any(self._start_free(fld, start) for fld in fields):
+        # Nothing found: every field was tried, so each has its wavefront.
+        if found is None and all(dist is None for dist in waves.values()):
             # The map closes in on the robot (blur around where it stands): no
             # plan can start here. Turn in place and look again, a bounded
             # number of times, rather than call the exploration finished.
@@ -889,7 +898,8 @@ class FrontierExplorer:
         self._follower, self.path = None, None
         return True
 
-    def _cross_to_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
+    def _cross_to_frontier(self, fld: PotentialField, dist: np.ndarray, clusters,
+                           start) -> tuple | None:
         """Return the reachable cell where the cheapest way to an unreachable frontier leaves.
 
         The way is measured through the map's obstacles at their price
@@ -901,10 +911,6 @@ class FrontierExplorer:
         the way crosses, which the robot arrives facing.
         """
         cfg, spec = self.config, self.spec
-        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
-        if not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
-            return None
-        dist = navigation_function(fld.free, spec, (r0, c0))
         shut = [c for c in clusters if not self._ignored[c[:, 0], c[:, 1]].all()
                 and not np.isfinite(dist[c[:, 0], c[:, 1]]).any()]
         if not shut:
@@ -925,24 +931,26 @@ class FrontierExplorer:
         k = int(owner[source[rr[i], cc[i]]])
         return float(xs[i]), float(ys[i]), shut[k]
 
-    def _start_free(self, fld: PotentialField, start) -> bool:
+    def _wavefront(self, fld: PotentialField, start) -> np.ndarray | None:
+        """Driven distance from ``start`` over ``fld``'s free cells; None if it is not free."""
         r0, c0 = (int(v) for v in self.spec.world_to_cell(*start, check=False))
-        return bool(self.spec.in_bounds(r0, c0) and fld.free[r0, c0])
+        if not (self.spec.in_bounds(r0, c0) and fld.free[r0, c0]):
+            return None
+        return navigation_function(fld.free, self.spec, (r0, c0))
 
-    def _approach_frontier(self, fld: PotentialField, clusters, start) -> tuple | None:
+    def _approach_frontier(self, fld: PotentialField, dist: np.ndarray, clusters,
+                           start) -> tuple | None:
         """Return the reachable cell nearest (straight line) to any unreachable frontier.
 
         Nearest counts the gap plus the distance driven; with
         ``resolve_range``, only cells within that range of the frontier.
         """
         cfg, spec = self.config, self.spec
-        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
         # A cluster already approached once is not approached again (it is
         # still a target if it has become reachable).
         clusters = [c for c in clusters if not self._ignored[c[:, 0], c[:, 1]].all()]
-        if not clusters or not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
+        if not clusters:
             return None
-        dist = navigation_function(fld.free, spec, (r0, c0))
         rr, cc = np.nonzero(np.isfinite(dist))
         xs, ys = spec.cell_to_world(rr, cc)
         keep = allowed_targets(xs, ys, start, near=cfg.reach_distance,
@@ -983,17 +991,13 @@ class FrontierExplorer:
         gap = ndimage.distance_transform_edt(~side) * spec.resolution
         return gap <= max(cfg.resolve_range - cfg.reach_distance, spec.resolution)
 
-    def _nearest_frontier(self, fld: PotentialField, clusters, start, *,
+    def _nearest_frontier(self, fld: PotentialField, dist: np.ndarray, clusters, start, *,
                           looks: np.ndarray | None = None) -> tuple | None:
         """Return the reachable, not blacklisted frontier cell nearest along the free space.
 
         With ``looks`` (:meth:`_look_cells`), those cells are candidates too.
         """
         cfg, spec = self.config, self.spec
-        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
-        if not (spec.in_bounds(r0, c0) and fld.free[r0, c0]):
-            return None
-        dist = navigation_function(fld.free, spec, (r0, c0))
         best = None
         if looks is not None and looks.any():
             clusters = [*clusters, np.argwhere(looks)]

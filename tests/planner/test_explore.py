@@ -335,7 +335,7 @@ def test_a_target_picked_again_a_cell_off_keeps_its_patience():
     class Jittery(FrontierExplorer):
         k = 0
 
-        def _nearest_frontier(self, fld, clusters, start, **kw):
+        def _nearest_frontier(self, fld, dist, clusters, start, **kw):
             self.k += 1
             return 2.0, 0.1 * (self.k % 2), None
 

@@ -45,9 +45,11 @@ from .guard import (
 )
 from .metrics import clearance, densify, path_metrics
 from .navigate import FALLBACKS, GoalNavigator, NavigatorConfig
+from .probe import BarrierProbe, probe_path
 
 __all__ = [
     "FALLBACKS",
+    "BarrierProbe",
     "ExploreConfig",
     "FieldConfig",
     "FollowerConfig",
@@ -86,6 +88,7 @@ __all__ = [
     "path_length",
     "path_metrics",
     "plan",
+    "probe_path",
     "reachable_component",
     "shortcut",
     "unresolved_barriers",

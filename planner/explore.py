@@ -53,8 +53,9 @@ from .descent import shortcut
 from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower, Retrace
 from .freespace import clear_discs, clearance_grid, components_touching
-from .grid import astar, barrier_cost, crossing_distance, crossing_path, navigation_function
+from .grid import astar, barrier_cost, crossing_distance, navigation_function
 from .guard import GuardConfig, SafetyGuard
+from .probe import BarrierProbe, probe_path
 
 __all__ = [
     "ExploreConfig",
@@ -450,11 +451,9 @@ class FrontierExplorer:
         self._recent: deque = deque(maxlen=self.config.patience)
         self._retrace: Retrace | None = None
         self._retrace_idle = 0
-        # The drive through a barrier under way (its follower, the nearest it
-        # has come to the far end, steps since it came nearer), and where
-        # barriers were driven into.
-        self._probe: PathFollower | None = None
-        self._probe_best, self._probe_since = math.inf, 0
+        # The drive through a barrier under way, and where barriers were
+        # driven into.
+        self._probe: BarrierProbe | None = None
         self._probed: list[tuple[float, float]] = []
         self._since_plan = 0
         self._vetoes = 0
@@ -537,8 +536,7 @@ class FrontierExplorer:
             reached = self._target
             self._retire(reached)
             self._target = None
-            if reached.crossing and self._start_probe(pose, grid, unknown, reached,
-                                                      speed_limits):
+            if reached.crossing and self._start_probe(pose, grid, reached, speed_limits):
                 return self._probing(pose, speed_limits, scan, grid, low_grid) or (0.0, 0.0)
         if (self._follower is None or self._follower.reached
                 or self._since_plan >= self.config.replan_every
@@ -644,62 +642,38 @@ class FrontierExplorer:
         self.stats["retraces"] += 1
         return True
 
-    def _start_probe(self, pose: np.ndarray, grid: np.ndarray, unknown: np.ndarray,
-                     target: _Target, speed_limits) -> bool:
+    def _start_probe(self, pose: np.ndarray, grid: np.ndarray, target: _Target,
+                     speed_limits) -> bool:
         """Start driving through the barrier the priced way to ``target``'s frontier crosses.
 
         Called where the robot has looked at that barrier from its free side
-        and the frontier is still shut off. The way (:func:`planner.crossing_path`
-        on the tight field, the one the crossing was priced on, at
-        :func:`planner.barrier_cost` plus ``crossing_cost · (1 − c / R)⁺``
-        for a cell ``c`` metres from the nearest mapped obstacle, ``R`` the
-        full inflation: through the middle of a gap, not along a jamb) is
-        driven at the guard's creep speed up to the footprint's reach past
-        its last barrier cell, with the guard, which reads the echoes, not
-        the map, as the only check: jamb blur the map holds across a
-        doorway is not there, and a real wall stops the robot before it
-        touches. False (nothing started) when ``probe`` is off, the way is
-        open now, it meets its first barrier cell farther than
-        ``resolve_range`` from the robot (not the barrier it has looked at),
-        or a barrier within ``resolve_range`` of this one was driven into
-        before.
+        and the frontier is still shut off. The way (:func:`planner.probe_path`
+        on the tight field, the one the crossing was priced on, its price
+        averaged over the full inflation's radius) is driven
+        at the guard's creep speed (:class:`planner.BarrierProbe`) up to the
+        footprint's reach past the barrier. False (nothing
+        started) when ``probe`` is off, the way is open now, it meets its
+        first barrier cell farther than ``resolve_range`` from the robot
+        (not the barrier it has looked at), or a barrier within
+        ``resolve_range`` of this one was driven into before.
         """
         cfg, spec = self.config, self.spec
         if not cfg.probe or target.cluster is None or cfg.resolve_range is None:
             return False
         start = (float(pose[0]), float(pose[1]))
-        plan_map = self._plan_map(start, grid)
-        fld = list(self._fields(plan_map))[-1]
-        r0, c0 = (int(v) for v in spec.world_to_cell(*start, check=False))
-        if not spec.in_bounds(r0, c0):
-            return False
-        near = clearance_grid(plan_map >= cfg.obstacle_threshold, spec)
-        cost = barrier_cost(fld, cfg.crossing_cost) + cfg.crossing_cost * np.clip(
-            1.0 - near / max(cfg.robot_radius, spec.resolution), 0.0, 1.0)
-        cells = crossing_path(cost, spec, (r0, c0), target.cluster)
-        if cells is None:
-            return False
-        shut = ~fld.free[cells[:, 0], cells[:, 1]]
-        if not shut.any():
-            return False                          # open now: the next plan takes it
-        xs, ys = spec.cell_to_world(cells[:, 0], cells[:, 1])
-        first = int(np.argmax(shut))
-        here = (float(xs[first]), float(ys[first]))
+        fld = list(self._fields(self._plan_map(start, grid)))[-1]
         r = cfg.resolve_range
-        if math.hypot(here[0] - start[0], here[1] - start[1]) > r or any(
-                math.hypot(here[0] - x, here[1] - y) <= r for x, y in self._probed):
+        got = probe_path(fld, spec, start, target.cluster, crossing_cost=cfg.crossing_cost,
+                         room=cfg.robot_radius, within=r, past=self._lever + spec.resolution)
+        if got is None:
             return False
-        last = len(shut) - 1 - int(np.argmax(shut[::-1]))
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xs), np.diff(ys)))])
-        keep = along <= along[last] + self._lever + spec.resolution
-        path = np.stack([xs[keep], ys[keep]], axis=1)
-        path[0] = start
+        path, entry = got
+        if any(math.hypot(entry[0] - x, entry[1] - y) <= r for x, y in self._probed):
+            return False
         speed = float(speed_limits[0]) * (self.guard_config or GuardConfig()).creep_fraction
-        fcfg = dataclasses.replace(self.follower_config or FollowerConfig(),
-                                   max_v=speed, min_v=min(speed, 0.5 * speed))
-        self._probe = PathFollower(path, fcfg)
-        self._probe_best, self._probe_since = math.inf, 0
-        self._probed.append(here)
+        self._probe = BarrierProbe(path, speed=speed, progress=cfg.progress,
+                                   patience=cfg.patience, follower_config=self.follower_config)
+        self._probed.append(entry)
         self._follower, self.path = None, path
         self.stats["probes"] += 1
         return True
@@ -707,24 +681,15 @@ class FrontierExplorer:
     def _probing(self, pose, speed_limits, scan, grid, low_grid) -> tuple[float, float] | None:
         """Return the next command of the drive through a barrier, or None once it has ended.
 
-        It ends at the far end of its path, or after ``patience`` steps
-        without getting ``progress`` nearer to it (the guard holds the robot
-        at something real); then a plan is made from where the robot stands.
+        Then a plan is made from where the robot stands.
         """
-        pr = self._probe
-        end = pr.goal
-        d = math.hypot(float(end[0]) - pose[0], float(end[1]) - pose[1])
-        if d < self._probe_best - self.config.progress:
-            self._probe_best, self._probe_since = d, 0
-        else:
-            self._probe_since += 1
-        v, omega = pr.command(pose)
-        if pr.reached or self._probe_since >= self.config.patience:
+        cmd = self._probe.command(pose)
+        if cmd is None:
             self._probe = None
             self._follower, self.path = None, None
             self._recent.clear()
             return None
-        return self._guarded(pose, v, omega, speed_limits, scan, grid, low_grid)
+        return self._guarded(pose, *cmd, speed_limits, scan, grid, low_grid)
 
     def _retracing(self, pose, speed_limits, scan, grid, low_grid) -> tuple[float, float] | None:
         """Return the next command of the retrace, or None once it has ended (then a plan)."""

@@ -58,6 +58,7 @@ from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, clearance_grid
 from .grid import astar, barrier_cost, crossing_distance, navigation_function
 from .guard import GuardConfig, SafetyGuard
+from .probe import BarrierProbe, probe_path
 
 __all__ = ["FALLBACKS", "GoalNavigator", "NavigatorConfig"]
 
@@ -97,6 +98,15 @@ class NavigatorConfig(TargetRules):
         map's clamp (ℓ about 3.5) some four times more, so the robot looks
         first where the map's evidence for a barrier is weakest (≥ 0; 0: every
         obstacle costs as free space does, the straight-line choice).
+    probe_range : float, optional
+        With a value (m, > 0) and a guard (``footprint``): a robot that
+        reached a frontier target while the goal is cut off, and whose
+        cheapest priced way to the goal meets its first barrier within this
+        distance, drives through that barrier at the guard's creep speed
+        (:func:`planner.probe_path`, :class:`planner.BarrierProbe`), the
+        guard, which reads the echoes, the only check; once per
+        ``probe_range`` of barrier. The exploring survey's
+        ``ExploreConfig.probe`` for a goal. Default None: never.
     """
 
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
@@ -110,6 +120,7 @@ class NavigatorConfig(TargetRules):
     near: float = 0.3
     crossing_cost: float = 20.0
     blacklist_resets: int = 3
+    probe_range: float | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -121,6 +132,11 @@ class NavigatorConfig(TargetRules):
                              f"got {self.tight_factor!r}")
         for name in ("lookahead", "near", "crossing_cost"):
             _check_length("NavigatorConfig", name, getattr(self, name))
+        if self.probe_range is not None:
+            _check_length("NavigatorConfig", "probe_range", self.probe_range)
+            if self.probe_range <= 0:
+                raise ValueError(f"NavigatorConfig.probe_range must be None or > 0, "
+                                 f"got {self.probe_range!r}")
         bad = [f for f in self.fallbacks if f not in FALLBACKS]
         if isinstance(self.fallbacks, str) or bad:
             raise ValueError(f"fallbacks must be a subset of {FALLBACKS}, got {self.fallbacks!r}")
@@ -150,11 +166,12 @@ class GoalNavigator:
         self.config = config if config is not None else NavigatorConfig()
         self.guard = None if footprint is None else SafetyGuard(footprint, guard_config)
         self.follower_config = follower_config
-        #: How the current path was made: "plan", "astar_tight", "frontier" or "none".
+        #: How the current path was made: "plan", "astar_tight", "frontier", "probe" or "none".
         self.source = "none"
-        #: Counters: paths made by each method, guard vetoes, targets given up.
+        #: Counters: paths made by each method, guard vetoes, targets given up,
+        #: drives through a barrier.
         self.stats = {"plan": 0, "astar_tight": 0, "frontier": 0, "none": 0, "guard": 0,
-                      "given_up": 0}
+                      "given_up": 0, "probes": 0}
         self.reset()
 
     def reset(self) -> None:
@@ -172,6 +189,11 @@ class GoalNavigator:
         # The last field's distances to the goal (one Dijkstra per field and goal).
         self._to_goal_cache: tuple[PotentialField, np.ndarray] | None = None
         self.source = "none"
+        # A frontier target reached this step, the drive through a barrier
+        # under way, and where barriers were driven into.
+        self._arrived = False
+        self._probe: BarrierProbe | None = None
+        self._probed: list[tuple[float, float]] = []
         if self.guard is not None:
             self.guard.reset()
 
@@ -211,6 +233,14 @@ class GoalNavigator:
             self._goal = goal
         self._since_plan += 1
         self._track_frontier(pose)
+        if self._arrived:
+            self._arrived = False
+            self._start_probe(pose, grid, speed_limits)
+        if self._probe is not None:
+            cmd = self._probe.command(pose)
+            if cmd is not None:
+                return self._guarded(pose, *cmd, grid, speed_limits, scan, low_grid)
+            self._probe, self._follower = None, None     # through, or held: plan again
         if (self._follower is None or self._since_plan >= self.config.replan_every
                 or self._follower.reached or self._vetoes >= self.config.stuck_steps
                 or self._blocked(pose, grid)):
@@ -221,6 +251,10 @@ class GoalNavigator:
             v, omega = 0.0, speed_limits[1]
         else:
             v, omega = self._follower.command(pose)
+        return self._guarded(pose, v, omega, grid, speed_limits, scan, low_grid)
+
+    def _guarded(self, pose, v, omega, grid, speed_limits, scan, low_grid) -> tuple[float, float]:
+        """Return ``(v, ω)`` after the safety guard, counting its vetoes."""
         vetoed = self.guard_command(pose, v, omega, grid, speed_limits=speed_limits, scan=scan,
                                     low_grid=low_grid)
         if vetoed is not None:
@@ -232,6 +266,40 @@ class GoalNavigator:
         else:
             self._vetoes = 0
         return float(v), float(omega)
+
+    def _start_probe(self, pose, grid, speed_limits) -> None:
+        """Start driving through the barrier the priced way to the goal meets, if it is near.
+
+        See ``NavigatorConfig.probe_range``: the way is :func:`planner.probe_path`
+        on the tight field, from the robot's cell to the goal's.
+        """
+        cfg, spec, full = self.config, self.spec, self.field_config
+        if cfg.probe_range is None or self.guard is None or self._goal is None:
+            return
+        start = (float(pose[0]), float(pose[1]))
+        pmap = self.planning_map(grid, start, self._goal)
+        tight = PotentialField(pmap, spec, dataclasses.replace(
+            full, robot_radius=cfg.tight_factor * full.robot_radius))
+        g = spec.world_to_cell(*self._goal, check=False)
+        if not spec.in_bounds(*g):
+            return
+        x0, x1, y0, y1 = (float(v) for v in self.guard.box)
+        lever = math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
+        got = probe_path(tight, spec, start, np.array([[int(g[0]), int(g[1])]]),
+                         crossing_cost=cfg.crossing_cost, room=float(full.robot_radius),
+                         within=cfg.probe_range, past=lever + spec.resolution)
+        if got is None:
+            return
+        path, entry = got
+        if any(math.hypot(entry[0] - x, entry[1] - y) <= cfg.probe_range
+               for x, y in self._probed):
+            return
+        speed = float(speed_limits[0]) * self.guard.config.creep_fraction
+        self._probe = BarrierProbe(path, speed=speed, progress=cfg.progress,
+                                   patience=cfg.patience, follower_config=self.follower_config)
+        self._probed.append(entry)
+        self.path, self.source = path, "probe"
+        self.stats["probes"] += 1
 
     def guard_command(self, pose, v: float, omega: float, grid: np.ndarray, *,
                       speed_limits: tuple[float, float],
@@ -453,6 +521,7 @@ class GoalNavigator:
             self._frontier_since += 1
         if d < self.config.near or self._frontier_since >= self.config.patience:
             # Reached (look from here) or no progress: do not come back to it.
+            self._arrived = d < self.config.near
             self._blacklist.append(self._frontier)
             self._frontier = None
             self._follower = None

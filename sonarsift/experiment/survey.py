@@ -951,8 +951,11 @@ def drive_closed_loop(world, mapper, method: str, start, goal, preset: Preset, *
     world.reset(start=start)
     # Inflate like the env's autopilot: by the circumscribed radius, so the
     # robot may turn in place anywhere on its path (the tight fallback is
-    # then about the half-width plus the guard's margin).
-    cfg = planner.NavigatorConfig(planner=plan_config(seed, explore_radii(world)[0]))
+    # then about the half-width plus the guard's margin). A barrier the cheapest
+    # way to a cut-off goal meets within the sonar's resolve range of a
+    # frontier the robot reached is driven through, as the exploring survey does.
+    cfg = planner.NavigatorConfig(planner=plan_config(seed, explore_radii(world)[0]),
+                                  probe_range=resolve_range(world))
     nav = planner.GoalNavigator(spec, cfg, footprint=world.robot_footprint)
     outline = footprint_outline(world)
     limits = (float(world.config.max_linear_speed), float(world.config.max_angular_speed))

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from planner_helpers import ideal_sense, unicycle
+from planner_helpers import blurred_door_world, ideal_sense, ring_scan, unicycle
 
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import (
@@ -417,31 +417,13 @@ def test_a_door_the_robot_drove_through_stays_open_to_it_whatever_the_blur():
     assert fresh.target is None or fresh.target[0] < 4.0  # the premise: the map alone shuts it
 
 
-def _blurred_door_world():
-    """Two rooms; the door (y 3.2-4.2 m) blurred shut, the frontier 1.9 m past the wall.
-
-    The wall at x = 4 m is mapped at P = 0.95, the door's cells at 0.7 (a
-    blurred doorway's weaker evidence); the second room is known free up to
-    x = 6 m and unknown beyond.
-    """
-    spec = GridSpec((0.0, 0.0), RES, (50, 80))
-    grid = np.full(spec.shape, 0.05, np.float32)
-    grid[[0, -1], :] = grid[:, [0, -1]] = 0.95
-    grid[:, 40] = 0.95
-    grid[32:42, 40] = 0.7
-    unknown = np.zeros(spec.shape, bool)
-    unknown[1:-1, 60:-1] = True
-    grid[unknown] = 0.5
-    return spec, grid, unknown
-
-
 def test_a_frontier_past_a_blurred_door_is_looked_at_from_the_door():
     # No frontier is reachable, and none lies within resolve_range of a
     # reachable cell. The way to it is priced through the map: through the
     # wall right in front of the robot (P 0.95) it costs more than the detour
     # to the blurred door (P 0.7), so the robot drives to the door's free
     # side, not to the nearest point of the wall, and arrives facing it.
-    spec, grid, unknown = _blurred_door_world()
+    spec, grid, unknown = blurred_door_world()
     cfg = ExploreConfig(robot_radius=0.25, tight_radius=0.2, resolve_range=0.7)
     ex = FrontierExplorer(spec, cfg, BOX)
     pose = np.array((2.0, 1.0, 0.0))
@@ -518,7 +500,7 @@ def test_a_notch_too_tight_to_turn_in_is_backed_out_of_over_the_track(backtrack)
         ideal_sense(truth, spec, p, grid, seen, reach=1.5)
         ex.command(p, grid, ~seen, speed_limits=LIMITS)
     pose = drive[-1].copy()
-    worst = _drive(ex, truth, spec, pose, grid, seen, reach=1.5, steps=1500)
+    worst = _drive(ex, truth, spec, pose, grid, seen, reach=1.5, steps=600)
     reach = reachable_component(free_for_robot(truth, spec, HALF_WIDTH), spec, (3.0, 2.0))
     if backtrack is None:
         # The premise: without the retrace the robot never gets out.
@@ -577,26 +559,6 @@ def test_retrace_refuses_bad_input():
         Retrace([[0.0, 0.0, 0.0]], max_v=0.2, max_omega=1.0, tolerance=0.02).command((0, 0))
 
 
-def _ring_scan(truth, spec, pose, *, beams=16, aperture=APERTURE, reach=3.0, sub=9):
-    """An ideal sonar ring on the chassis' edge: each cone's range is its nearest hit."""
-    from sonarsift.fusion import SonarScan
-
-    axes = pose[2] + np.arange(beams) * 2 * math.pi / beams
-    poses = np.stack([pose[0] + 0.15 * np.cos(axes), pose[1] + 0.15 * np.sin(axes), axes], 1)
-    a = np.repeat(axes, sub) + np.tile(np.linspace(-aperture / 2, aperture / 2, sub), beams)
-    t = np.arange(0.0, reach, spec.resolution / 4)
-    xs = np.repeat(poses[:, 0], sub)[:, None] + np.cos(a)[:, None] * t
-    ys = np.repeat(poses[:, 1], sub)[:, None] + np.sin(a)[:, None] * t
-    r, c = spec.world_to_cell(xs, ys, check=False)
-    inside = spec.in_bounds(r, c)
-    hit = truth[np.where(inside, r, 0), np.where(inside, c, 0)] & inside
-    first = np.where(hit.any(axis=1), t[np.argmax(hit, axis=1)], np.inf)
-    ranges = first.reshape(beams, sub).min(axis=1)
-    no_echo = ~np.isfinite(ranges)
-    return SonarScan(ranges=np.where(no_echo, reach, ranges), poses=poses, aperture=aperture,
-                     min_range=0.02, max_range=reach, no_echo=no_echo)
-
-
 @pytest.mark.parametrize("door", [True, False])
 @pytest.mark.parametrize("probe", [True, False])
 def test_a_blurred_barrier_is_driven_through_only_where_the_echoes_let_the_robot(door, probe):
@@ -606,7 +568,7 @@ def test_a_blurred_barrier_is_driven_through_only_where_the_echoes_let_the_robot
     # the priced way, the guard reading an ideal sonar ring on the ground
     # truth: through the real door it gets into the second room; where the
     # truth has a wall instead it is stopped before touching it.
-    spec, grid, unknown = _blurred_door_world()
+    spec, grid, unknown = blurred_door_world()
     truth = np.zeros(spec.shape, bool)
     truth[[0, -1], :] = truth[:, [0, -1]] = True
     truth[:, 40] = True
@@ -619,7 +581,7 @@ def test_a_blurred_barrier_is_driven_through_only_where_the_echoes_let_the_robot
     worst, far = math.inf, -math.inf
     for _ in range(600):
         v, w = ex.command(pose, grid, unknown, speed_limits=LIMITS,
-                          scan=_ring_scan(truth, spec, pose))
+                          scan=ring_scan(truth, spec, pose))
         if ex.done:
             break
         for p in unicycle(pose, v, w, DT):

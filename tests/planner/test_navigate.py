@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from planner_helpers import ideal_sense, unicycle
+from planner_helpers import blurred_door_world, ideal_sense, ring_scan, unicycle
 
 from sonarsift.fusion import GridSpec
 from sonarsift.planner import (
@@ -214,3 +214,43 @@ def test_a_shut_goal_is_sought_where_the_maps_barrier_is_weakest(side):
     weak_y = 5.2 if side else 0.8
     assert end[0] < 3.0                # on the robot's side of the wall
     assert abs(end[1] - weak_y) < 0.6, (end, weak_y)
+
+
+@pytest.mark.parametrize("door", [True, False])
+@pytest.mark.parametrize("probe_range", [0.7, None])
+def test_a_goal_past_a_blurred_barrier_is_reached_through_it_where_the_echoes_let(door,
+                                                                                 probe_range):
+    # The map holds the door (y 3.2-4.2 m) at P 0.7 whatever the robot sees;
+    # the goal lies behind it. Once the robot has reached the cell nearest the
+    # goal on the priced way, it drives through the barrier there, the guard
+    # reading an ideal sonar ring on the ground truth: through a real door it
+    # reaches the goal; where the truth has a wall it stops short of it.
+    spec, grid, _ = blurred_door_world()
+    grid[grid == 0.5] = 0.05                             # the second room seen free
+    truth = np.zeros(spec.shape, bool)
+    truth[[0, -1], :] = truth[:, [0, -1]] = True
+    truth[:, 40] = True
+    if door:
+        truth[32:42, 40] = False
+    cfg = NavigatorConfig(planner=PlannerConfig(field=FieldConfig(robot_radius=0.25)),
+                          probe_range=probe_range)
+    nav = GoalNavigator(spec, cfg, footprint=BOX)
+    goal = (6.0, 3.0)
+    pose = np.array((2.0, 1.0, 0.0))
+    clr = clearance_grid(truth, spec)
+    worst, far, reached = math.inf, -math.inf, False
+    for _ in range(200):
+        if math.hypot(pose[0] - goal[0], pose[1] - goal[1]) < 0.3:
+            reached = True
+            break
+        v, w = nav.command(pose, grid, goal, speed_limits=LIMITS,
+                           scan=ring_scan(truth, spec, pose))
+        for p in unicycle(pose, v, w, DT):
+            r, c = spec.world_to_cell(p[0], p[1])
+            worst = min(worst, clr[r, c])
+            far = max(far, p[0])
+    assert worst >= HALF_WIDTH - RES / 2
+    assert (nav.stats["probes"] >= 1) == (probe_range is not None), nav.stats
+    assert reached == (door and probe_range is not None), (pose, nav.stats)
+    if not reached:
+        assert far < 4.0, far                            # never past the wall

@@ -192,12 +192,13 @@ class ExploreConfig(TargetRules):
         from there and the frontier is still shut off, it drives through
         the barrier along the priced way, at the guard's creep speed, the
         guard (which reads the echoes, not the map) the only check, until
-        the footprint's reach past it: from close up the cones that cross a
-        doorway see nothing in it, so each reading frees nothing, and the
-        blur of its jambs stays on the map. Inside the doorway the side
-        cones see the jambs themselves and clear it. A real wall stops the
-        robot before it touches; ``patience`` then ends the drive. Once per
-        ``resolve_range`` of barrier.
+        the footprint's reach past it (:func:`planner.probe_path`): from
+        close up the cones that point through a doorway find their echo in
+        the room behind, or none at all in a room deeper than their range,
+        so they clear none of the blur of its jambs. Inside the doorway the
+        side cones see the jambs themselves and clear it. A real wall stops
+        the robot before it touches; ``patience`` then ends the drive. Once
+        per ``resolve_range`` of barrier; never without the guard.
     backtrack : float or None, default 3.0
         When a target is given up (``patience``) while the robot is boxed
         in (in those steps it stayed within ``progress`` of where it stands
@@ -205,8 +206,9 @@ class ExploreConfig(TargetRules):
         backs out over its own recent track in reverse gear, its headings
         restored (:class:`planner.Retrace`), up to this many metres (> 0),
         stopping at the first pose at least the footprint's reach back
-        where the map leaves room at ``robot_radius`` to turn in place; then
-        it plans again. A path planned at ``tight_radius`` can lead into a
+        where no mapped obstacle lies within that reach plus the guard's
+        margin (room to turn in place, as the guard judges it); then it
+        plans again. A path planned at ``tight_radius`` can lead into a
         dead end as wide as the robot's circumscribed circle, where the
         guard vetoes every turn and a new plan from there begins with one.
         The length only bounds the memory; the stop rule ends the retrace.
@@ -593,6 +595,10 @@ class FrontierExplorer:
         if len(self._poses) > 2 * cap:
             del self._poses[:-cap]
 
+    def _creep(self, speed_limits) -> float:
+        """Return the guard's creep speed (m/s), what the retrace and the probe drive at."""
+        return float(speed_limits[0]) * (self.guard_config or GuardConfig()).creep_fraction
+
     def _boxed_in_place(self, pose: np.ndarray) -> bool:
         """Whether the robot stayed within ``progress`` of here for ``patience`` steps.
 
@@ -634,8 +640,8 @@ class FrontierExplorer:
             return False
         poses = np.array(self._poses[::-1][:end + 1])
         del self._poses[len(self._poses) - end:]
-        speed = float(speed_limits[0]) * (self.guard_config or GuardConfig()).creep_fraction
-        self._retrace = Retrace(poses, max_v=speed, max_omega=float(speed_limits[1]),
+        self._retrace = Retrace(poses, max_v=self._creep(speed_limits),
+                                max_omega=float(speed_limits[1]),
                                 tolerance=0.5 * spec.resolution, lever=self._lever)
         self._retrace_idle = 0
         self._follower, self.path = None, None
@@ -648,17 +654,18 @@ class FrontierExplorer:
 
         Called where the robot has looked at that barrier from its free side
         and the frontier is still shut off. The way (:func:`planner.probe_path`
-        on the tight field, the one the crossing was priced on, its price
-        averaged over the full inflation's radius) is driven
-        at the guard's creep speed (:class:`planner.BarrierProbe`) up to the
-        footprint's reach past the barrier. False (nothing
-        started) when ``probe`` is off, the way is open now, it meets its
+        on the tight field, the one the crossing was priced on, each cell at
+        the dearest price within the full inflation's radius) is driven at
+        the guard's creep speed (:class:`planner.BarrierProbe`) up to the
+        footprint's reach past the barrier. False (nothing started) when
+        ``probe`` is off, there is no guard, the way is open now, it meets its
         first barrier cell farther than ``resolve_range`` from the robot
         (not the barrier it has looked at), or a barrier within
         ``resolve_range`` of this one was driven into before.
         """
         cfg, spec = self.config, self.spec
-        if not cfg.probe or target.cluster is None or cfg.resolve_range is None:
+        if (not cfg.probe or self._guard is None or target.cluster is None
+                or cfg.resolve_range is None):
             return False
         start = (float(pose[0]), float(pose[1]))
         fld = list(self._fields(self._plan_map(start, grid)))[-1]
@@ -670,8 +677,7 @@ class FrontierExplorer:
         path, entry = got
         if any(math.hypot(entry[0] - x, entry[1] - y) <= r for x, y in self._probed):
             return False
-        speed = float(speed_limits[0]) * (self.guard_config or GuardConfig()).creep_fraction
-        self._probe = BarrierProbe(path, speed=speed, progress=cfg.progress,
+        self._probe = BarrierProbe(path, speed=self._creep(speed_limits), progress=cfg.progress,
                                    patience=cfg.patience, follower_config=self.follower_config)
         self._probed.append(entry)
         self._follower, self.path = None, path

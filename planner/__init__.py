@@ -41,6 +41,7 @@ from .guard import (
     SafetyGuard,
     echo_arc_points,
     footprint_distances,
+    footprint_reach,
     occupied_points_near,
 )
 from .metrics import clearance, densify, path_metrics
@@ -79,6 +80,7 @@ __all__ = [
     "draw_start",
     "echo_arc_points",
     "footprint_distances",
+    "footprint_reach",
     "free_for_robot",
     "frontier_clusters",
     "frontier_mask",

@@ -54,7 +54,7 @@ from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower, Retrace
 from .freespace import clear_discs, clearance_grid, components_touching
 from .grid import astar, barrier_cost, crossing_distance, navigation_function
-from .guard import GuardConfig, SafetyGuard
+from .guard import GuardConfig, SafetyGuard, footprint_reach
 from .probe import BarrierProbe, probe_path
 
 __all__ = [
@@ -447,8 +447,7 @@ class FrontierExplorer:
         # once it is half a cell, or a turn moving the chassis' far corner
         # as much, from the last kept one), the last ``patience`` steps'
         # positions and vetoes, and the retrace under way.
-        x0, x1, y0, y1 = (float(v) for v in self.footprint)
-        self._lever = math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
+        self._lever = footprint_reach(self.footprint)
         self._poses: list[tuple[float, float, float]] = []
         self._recent: deque = deque(maxlen=self.config.patience)
         self._retrace: Retrace | None = None

@@ -44,6 +44,7 @@ __all__ = [
     "SafetyGuard",
     "echo_arc_points",
     "footprint_distances",
+    "footprint_reach",
     "occupied_points_near",
     "seen_past",
 ]
@@ -142,6 +143,15 @@ def footprint_distances(points: np.ndarray, pose, box) -> np.ndarray:
     ox = np.maximum(np.maximum(x0 - xr, xr - x1), 0.0)
     oy = np.maximum(np.maximum(y0 - yr, yr - y1), 0.0)
     return np.hypot(ox, oy)
+
+
+def footprint_reach(box) -> float:
+    """Distance (m) from the base frame's origin to the farthest corner of the footprint ``box``.
+
+    The radius of the circle a turn in place sweeps.
+    """
+    x0, x1, y0, y1 = (float(v) for v in box)
+    return math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
 
 
 def echo_arc_points(scan: SonarScan | None) -> np.ndarray | None:

@@ -57,7 +57,7 @@ from .field import FieldConfig, PotentialField
 from .follower import FollowerConfig, PathFollower
 from .freespace import clear_discs, clearance_grid
 from .grid import astar, barrier_cost, crossing_distance, navigation_function
-from .guard import GuardConfig, SafetyGuard
+from .guard import GuardConfig, SafetyGuard, footprint_reach
 from .probe import BarrierProbe, probe_path
 
 __all__ = ["FALLBACKS", "GoalNavigator", "NavigatorConfig"]
@@ -278,13 +278,11 @@ class GoalNavigator:
             return
         start = (float(pose[0]), float(pose[1]))
         pmap = self.planning_map(grid, start, self._goal)
-        tight = PotentialField(pmap, spec, dataclasses.replace(
-            full, robot_radius=cfg.tight_factor * full.robot_radius))
+        tight = self._tight_field(pmap)
         g = spec.world_to_cell(*self._goal, check=False)
         if not spec.in_bounds(*g):
             return
-        x0, x1, y0, y1 = (float(v) for v in self.guard.box)
-        lever = math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
+        lever = footprint_reach(self.guard.box)
         got = probe_path(tight, spec, start, np.array([[int(g[0]), int(g[1])]]),
                          crossing_cost=cfg.crossing_cost, room=float(full.robot_radius),
                          within=cfg.probe_range, past=lever + spec.resolution)
@@ -354,8 +352,7 @@ class GoalNavigator:
         tight = None
         if path is None and fld is not None:
             if cfg.tight_factor < 1.0:
-                tight = PotentialField(pmap, spec, dataclasses.replace(
-                    full, robot_radius=cfg.tight_factor * full.robot_radius))
+                tight = self._tight_field(pmap)
             if "astar_tight" in cfg.fallbacks and tight is not None:
                 found = astar(tight, spec, start, goal)
                 if found is not None and len(found) >= 2:
@@ -378,6 +375,12 @@ class GoalNavigator:
             self._follower = PathFollower(path, self.follower_config)
         else:
             self._follower.reset(path)
+
+    def _tight_field(self, pmap: np.ndarray) -> PotentialField:
+        """Return the field at the tight inflation, ``tight_factor`` × the full one."""
+        full = self.field_config
+        return PotentialField(pmap, self.spec, dataclasses.replace(
+            full, robot_radius=self.config.tight_factor * full.robot_radius))
 
     def _blocked(self, pose, grid) -> bool:
         """Whether the path ahead passes nearer than the tight inflation to an obstacle.

@@ -490,9 +490,10 @@ def explore_radii(world, guard_margin: float = 0.03) -> tuple[float, float]:
     (what must fit through a door whose jambs the sonar blurs): the safety
     guard checks the full footprint on every command.
     """
-    x0, x1, y0, y1 = world.robot_footprint
-    full = math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
-    return full, 0.5 * float(y1 - y0) + guard_margin
+    from .. import planner
+
+    _, _, y0, y1 = world.robot_footprint
+    return planner.footprint_reach(world.robot_footprint), 0.5 * float(y1 - y0) + guard_margin
 
 
 def resolve_range(world) -> float:

@@ -20,6 +20,7 @@ from sonarsift.planner import (
     SafetyGuard,
     echo_arc_points,
     footprint_distances,
+    footprint_reach,
     occupied_points_near,
 )
 
@@ -302,3 +303,12 @@ def test_memory_keeps_only_echoes_near_the_chassis_and_resets():
     assert len(g.memory) == 0
     with pytest.raises(ValueError, match="memory"):
         GuardConfig(memory=0.0)
+
+
+def test_footprint_reach_is_the_farthest_corner_and_what_a_turn_in_place_sweeps():
+    box = (-0.265, 0.185, -0.1885, 0.1885)
+    assert footprint_reach(box) == pytest.approx(math.hypot(0.265, 0.1885))
+    # Every point of the box lies within it, and a corner lies on it.
+    xs, ys = np.meshgrid(np.linspace(box[0], box[1], 9), np.linspace(box[2], box[3], 9))
+    assert np.hypot(xs, ys).max() == pytest.approx(footprint_reach(box))
+    assert footprint_reach((0.1, 0.3, 0.2, 0.4)) == pytest.approx(0.5)
